@@ -1,0 +1,45 @@
+"""The `simbench` dataset format (CONTRACTS.md "Dataset layout"): a sequence folder holding
+``events.h5``, ``labels.npy`` and ``meta.json``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from chronofuse.datasets.base import Sequence
+from chronofuse.errors import InputError
+from chronofuse.io import EventsReader, load_labels
+
+#: synthetic class map (CONTRACTS.md "Labels")
+CLASS_NAMES = ["drone", "bird", "insect"]
+
+
+def open_sequence(path: Path) -> Sequence:
+    """Open a simbench sequence folder."""
+    path = Path(path)
+    if not path.is_dir():
+        raise InputError(f"{path}: not a sequence folder")
+    meta_path = path / "meta.json"
+    meta = {}
+    if meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{meta_path}: invalid JSON ({exc})") from None
+    reader = EventsReader(path / "events.h5")
+    labels = load_labels(path / "labels.npy")
+    duration = int(meta.get("duration_us", reader.duration_us))
+    return Sequence(name=path.name, height=reader.height, width=reader.width, duration_us=duration, labels=labels,
+                    reader=reader.read, meta=meta, class_names=list(meta.get("class_names", CLASS_NAMES)), path=path,
+                    closer=reader.close)
+
+
+def find_sequences(root: Path) -> list[Path]:
+    """Every folder below `root` holding an ``events.h5`` and ``labels.npy``."""
+    root = Path(root)
+    if not root.exists():
+        raise InputError(f"{root}: not found")
+    if (root / "events.h5").is_file():
+        return [root]
+    return sorted(p.parent for p in root.rglob("events.h5") if (p.parent / "labels.npy").is_file()
+                  and not p.parent.name.startswith(".tmp"))
