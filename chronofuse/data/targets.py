@@ -1,0 +1,86 @@
+"""Target selection: which labels are "the" boxes at a query time.
+
+Labels (`BBOX_DTYPE`, sorted by t) are grouped by their timestamp; a *label time* is a timestamp carrying at least
+one box. Y(τ) is the group of the label time nearest to τ (ties → the earlier one) if it lies within the tolerance
+of τ, else there is no target (valid = False). Observation targets are Y(t_k), future targets Y_k⁺ = Y(t_k + Δ).
+
+Targets are float32 arrays (N, 5) = [class, cx, cy, w, h] in px (box centre, size).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from chronofuse.io import BBOX_DTYPE
+
+#: columns of a target array
+TARGET_COLUMNS = ("class", "cx", "cy", "w", "h")
+
+
+def boxes_to_targets(boxes: np.ndarray) -> np.ndarray:
+    """`BBOX_DTYPE` boxes → (N, 5) float32 [class, cx, cy, w, h] px."""
+    out = np.empty((boxes.size, 5), dtype=np.float32)
+    out[:, 0] = boxes["class_id"]
+    out[:, 1] = boxes["x"] + boxes["w"] / 2
+    out[:, 2] = boxes["y"] + boxes["h"] / 2
+    out[:, 3] = boxes["w"]
+    out[:, 4] = boxes["h"]
+    return out
+
+
+def empty_targets() -> np.ndarray:
+    return np.zeros((0, 5), dtype=np.float32)
+
+
+class LabelIndex:
+    """Label times of one sequence and nearest-time lookup.
+
+    Args:
+        labels: `BBOX_DTYPE`, sorted by t.
+        tolerance_us: max |t_label − τ| (µs); None → half the median spacing of label times (one label time:
+            `default_tolerance_us`).
+    """
+
+    def __init__(self, labels: np.ndarray, tolerance_us: int | None = None, default_tolerance_us: int = 16666):
+        if labels.dtype != BBOX_DTYPE:
+            raise ValueError(f"LabelIndex: expected BBOX_DTYPE labels, got {labels.dtype}")
+        t = labels["t"].astype(np.int64)
+        self.times, starts = np.unique(t, return_index=True)  # labels sorted → groups are contiguous
+        self._starts = np.append(starts, t.size).astype(np.int64)
+        self._labels = labels
+        if tolerance_us is None:
+            if self.times.size >= 2:
+                tolerance_us = int(np.median(np.diff(self.times))) // 2
+            else:
+                tolerance_us = int(default_tolerance_us)
+        self.tolerance_us = int(tolerance_us)
+        self._targets = [boxes_to_targets(labels[self._starts[i]:self._starts[i + 1]]) for i in range(self.times.size)]
+
+    def nearest(self, t_query_us: np.ndarray | int) -> np.ndarray:
+        """Index into `times` of the label time nearest to each query (ties → earlier), −1 if none within tolerance."""
+        q = np.atleast_1d(np.asarray(t_query_us, dtype=np.int64))
+        out = np.full(q.shape, -1, dtype=np.int64)
+        if self.times.size == 0:
+            return out
+        j = np.searchsorted(self.times, q, side="left")  # times[j-1] < q <= times[j]
+        left = np.clip(j - 1, 0, self.times.size - 1)
+        right = np.clip(j, 0, self.times.size - 1)
+        dl = np.abs(q - self.times[left])
+        dr = np.abs(self.times[right] - q)
+        best = np.where(dr < dl, right, left)
+        dist = np.minimum(dl, dr)
+        ok = dist <= self.tolerance_us
+        out[ok] = best[ok]
+        return out
+
+    def targets(self, index: int) -> np.ndarray:
+        """(N, 5) targets of label time `index` (a copy); empty for index −1."""
+        if index < 0:
+            return empty_targets()
+        return self._targets[index].copy()
+
+    def boxes(self, index: int) -> np.ndarray:
+        """`BBOX_DTYPE` boxes of label time `index`."""
+        if index < 0:
+            return np.zeros(0, dtype=BBOX_DTYPE)
+        return self._labels[self._starts[index]:self._starts[index + 1]]

@@ -1,0 +1,116 @@
+"""Per-sequence step grid, windows and targets.
+
+`SequenceSteps` turns one `chronofuse.datasets.Sequence` into steps k = 0..K−1 with
+observation time t_k = t_0 + k·stride (< duration), input X_k = stacked histogram of the events in
+(t_k − T_win, t_k] — read as ``seq.read_events(t_k − T_win + 1, t_k + 1)`` since `read_events` is [t0, t1) on
+integer µs — and the label-time indices of the observation target Y(t_k) and the future target Y(t_k + Δ).
+X_k depends only on events with t ≤ t_k (causal by construction).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from chronofuse.data.config import DataConfig
+from chronofuse.data.targets import LabelIndex
+from chronofuse.datasets import Sequence
+from chronofuse.representations import stacked_histogram
+
+
+def step_times(duration_us: int, cfg: DataConfig) -> np.ndarray:
+    """Observation times t_k (int64 µs) of a sequence lasting `duration_us`: t_0 + k·stride < duration_us."""
+    t0, stride = cfg.t0_us, int(cfg.stride_us)
+    if duration_us <= t0:
+        return np.zeros(0, dtype=np.int64)
+    n = (int(duration_us) - 1 - t0) // stride + 1
+    return t0 + stride * np.arange(n, dtype=np.int64)
+
+
+class HistogramCache:
+    """Byte-bounded LRU cache of uint8 histograms keyed by (sequence key, step)."""
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = int(max_bytes)
+        self._d: OrderedDict[tuple, np.ndarray] = OrderedDict()
+        self.nbytes = 0
+        self.hits = self.misses = 0
+
+    def get(self, key: tuple) -> np.ndarray | None:
+        v = self._d.get(key)
+        if v is None:
+            self.misses += 1
+            return None
+        self._d.move_to_end(key)
+        self.hits += 1
+        return v
+
+    def put(self, key: tuple, value: np.ndarray) -> None:
+        if value.nbytes > self.max_bytes or key in self._d:
+            return
+        self._d[key] = value
+        self.nbytes += value.nbytes
+        while self.nbytes > self.max_bytes:
+            _, old = self._d.popitem(last=False)
+            self.nbytes -= old.nbytes
+
+
+class SequenceSteps:
+    """Steps, windows and targets of one sequence.
+
+    Args:
+        seq: the sequence (read only through its `read_events` / `labels`).
+        cfg: data configuration.
+        key: identifier used as cache key and reported as the sequence id.
+        cache: optional shared `HistogramCache`.
+    """
+
+    def __init__(self, seq: Sequence, cfg: DataConfig, key: int = 0, cache: HistogramCache | None = None) -> None:
+        self.seq, self.cfg, self.key, self.cache = seq, cfg, key, cache
+        self.height, self.width = int(seq.height), int(seq.width)
+        self.t = step_times(int(seq.duration_us), cfg)
+        self.labels = LabelIndex(seq.labels, cfg.label_tolerance_us, default_tolerance_us=int(cfg.stride_us) // 2)
+        self.obs_index = self.labels.nearest(self.t) if self.t.size else np.zeros(0, np.int64)
+        self.fut_index = self.labels.nearest(self.t + int(cfg.horizon_us)) if self.t.size else np.zeros(0, np.int64)
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def name(self) -> str:
+        return self.seq.name
+
+    def window_bounds(self, k: int) -> tuple[int, int]:
+        """[t0, t1) µs passed to `read_events` for step k: (t_k − T_win + 1, t_k + 1)."""
+        tk = int(self.t[k])
+        return tk - int(self.cfg.window_us) + 1, tk + 1
+
+    def events(self, k: int) -> np.ndarray:
+        """Events of step k: t in (t_k − T_win, t_k]."""
+        return self.seq.read_events(*self.window_bounds(k))
+
+    def histogram(self, k: int) -> np.ndarray:
+        """X_k: (2·nbins, H, W) uint8 stacked histogram (read-only if cached)."""
+        ck = (self.key, int(k))
+        if self.cache is not None:
+            v = self.cache.get(ck)
+            if v is not None:
+                return v
+        h = stacked_histogram(self.events(k), self.height, self.width, self.cfg.nbins, self.cfg.count_cutoff)
+        if self.cache is not None:
+            h.setflags(write=False)
+            self.cache.put(ck, h)
+        return h
+
+    def obs_targets(self, k: int) -> np.ndarray:
+        """(N, 5) observation targets Y(t_k) (empty if none)."""
+        return self.labels.targets(int(self.obs_index[k]))
+
+    def fut_targets(self, k: int) -> np.ndarray:
+        """(N, 5) future targets Y(t_k + Δ) (empty if none)."""
+        return self.labels.targets(int(self.fut_index[k]))
+
+    def valid(self, k: int, future: bool) -> bool:
+        idx = self.fut_index if future else self.obs_index
+        return bool(idx[k] >= 0)
