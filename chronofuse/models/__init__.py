@@ -1,0 +1,32 @@
+"""ChronoFuse detectors: RVT recurrent encoder + YOLOX PAFPN/head, with the Cross-Time Fusion Module.
+
+```python
+from chronofuse.models import build_model, DetectorState, MODEL_SIZES, VARIANTS
+model = build_model(size="nano", variant="chronofuse", num_classes=3)
+outputs, state = model(x, state=None, is_first=None)     # x (B, 20, H, W) float
+loss, parts = model.loss(outputs, targets, valid=None)
+dets = model.postprocess(outputs, conf_threshold=0.1, nms_threshold=0.45, max_det=100)
+```
+"""
+
+from __future__ import annotations
+
+from chronofuse.models.config import MODEL_SIZES, VARIANTS, ModelConfig, get_config
+from chronofuse.models.detector import Detector, DetectorState, pad_to_multiple
+from chronofuse.models.nms import batched_nms, box_iou_xyxy, nms
+
+__all__ = ["MODEL_SIZES", "VARIANTS", "ModelConfig", "Detector", "DetectorState", "build_model", "count_parameters",
+           "get_config", "pad_to_multiple", "nms", "batched_nms", "box_iou_xyxy"]
+
+
+def build_model(size: str = "nano", variant: str = "chronofuse", num_classes: int = 3, **overrides) -> Detector:
+    """A detector of preset `size` (nano, tiny, small, base) and `variant` (rvt, ft-only, chronofuse,
+    chronofuse-nores); `overrides` replace `ModelConfig` fields. ValueError on unknown names."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; choose from {sorted(VARIANTS)}")
+    return Detector(get_config(size, num_classes, **overrides), variant=variant, size=size)
+
+
+def count_parameters(module) -> int:
+    """Number of trainable parameter values."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)

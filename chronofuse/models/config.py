@@ -1,0 +1,102 @@
+"""Model configurations: size presets and variants.
+
+The `tiny`/`small`/`base` presets are RVT's (Gehrig & Scaramuzza, CVPR 2023, `config/model/maxvit_yolox/default.yaml`
+and `config/experiment/*/{tiny,small}.yaml`): embed dim 32/48/64, stage dims embed·(1, 2, 4, 8), one MaxViT block
+(window + grid attention) per stage, head dim 32 (small: 24), MLP ratio 4 (GELU, not gated), LayerScale 1e-5,
+overlapping conv downsampling + LayerNorm, plain 1×1-conv LSTM per stage, YOLOX PAFPN over stages 2–4 with depth
+0.33/0.33/0.67, YOLOX head width = stage-4 dim / 1024 (hidden = 2·embed dim). `nano` is ours: embed dim 16, for CPU.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+#: detector variants: name -> (uses_fusion, future_targets, fusion_residual)
+VARIANTS: dict[str, tuple[bool, bool, bool]] = {
+    "rvt": (False, False, False),              # RVT baseline, trained on observation-time targets
+    "ft-only": (False, True, False),           # same network, future targets
+    "chronofuse": (True, True, True),          # + Cross-Time Fusion, F~ = F + R
+    "chronofuse-nores": (True, True, False),   # fusion without identity path, F~ = R
+}
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Architecture hyper-parameters (names follow RVT's config).
+
+    `partition_size` None means RVT's rule: the (padded) input (H, W) gives the partition size
+    (H / (32·partition_split_32), W / (32·partition_split_32)), the same for window and grid attention in every
+    stage, so H and W must be multiples of 32·partition_split_32 (the model pads to that, see
+    `Detector.input_size_multiple`). A fixed (ph, pw) instead needs H, W multiples of 32·ph, 32·pw.
+    """
+
+    input_channels: int = 20
+    embed_dim: int = 64
+    dim_multiplier: tuple[int, int, int, int] = (1, 2, 4, 8)
+    num_blocks: tuple[int, int, int, int] = (1, 1, 1, 1)
+    stem_patch_size: int = 4
+    downsample_overlap: bool = True
+    dim_head: int = 32
+    mlp_ratio: int = 4
+    ls_init_value: float = 1e-5
+    partition_split_32: int = 2
+    partition_size: tuple[int, int] | None = None
+    fpn_depth: float = 0.67
+    fpn_in_stages: tuple[int, int, int] = (2, 3, 4)
+    depthwise: bool = False
+    num_classes: int = 3
+
+    def __post_init__(self) -> None:
+        if self.embed_dim < 1 or self.input_channels < 1 or self.num_classes < 1:
+            raise ValueError(f"ModelConfig: embed_dim, input_channels, num_classes must be >= 1 ({self})")
+        if len(self.dim_multiplier) != 4 or len(self.num_blocks) != 4:
+            raise ValueError("ModelConfig: dim_multiplier and num_blocks need 4 entries (4 stages)")
+        if self.partition_split_32 not in (1, 2, 4):
+            raise ValueError(f"ModelConfig: partition_split_32 must be 1, 2 or 4, got {self.partition_split_32}")
+        if self.stem_patch_size not in (2, 4, 8):
+            raise ValueError(f"ModelConfig: stem_patch_size must be 2, 4 or 8, got {self.stem_patch_size}")
+        for d in self.stage_dims:
+            if d % self.dim_head:
+                raise ValueError(f"ModelConfig: stage dim {d} not a multiple of dim_head {self.dim_head}")
+        if tuple(self.fpn_in_stages) != (2, 3, 4):
+            raise ValueError("ModelConfig: the PAFPN consumes stages (2, 3, 4)")
+
+    @property
+    def stage_dims(self) -> tuple[int, ...]:
+        return tuple(self.embed_dim * m for m in self.dim_multiplier)
+
+    @property
+    def strides(self) -> tuple[int, ...]:
+        """Stride (input px per feature px) of each stage: 4, 8, 16, 32 with the default stem."""
+        s = self.stem_patch_size
+        return (s, 2 * s, 4 * s, 8 * s)
+
+    @property
+    def input_size_multiple(self) -> int:
+        """H and W are padded (bottom/right, zeros) to a multiple of this before the encoder."""
+        if self.partition_size is None:
+            return self.strides[3] * self.partition_split_32
+        ph, pw = self.partition_size
+        return self.strides[3] * _lcm(ph, pw)
+
+
+def _lcm(a: int, b: int) -> int:
+    import math
+    return a * b // math.gcd(a, b)
+
+
+#: size presets (num_classes is set by `build_model`)
+MODEL_SIZES: dict[str, ModelConfig] = {
+    "nano": ModelConfig(embed_dim=16, dim_head=16, fpn_depth=0.33),
+    "tiny": ModelConfig(embed_dim=32, dim_head=32, fpn_depth=0.33),
+    "small": ModelConfig(embed_dim=48, dim_head=24, fpn_depth=0.33),
+    "base": ModelConfig(embed_dim=64, dim_head=32, fpn_depth=0.67),
+}
+
+
+def get_config(size: str, num_classes: int = 3, **overrides) -> ModelConfig:
+    """The preset `size` with `num_classes` and any field overrides (ValueError on an unknown name)."""
+    if size not in MODEL_SIZES:
+        raise ValueError(f"unknown model size {size!r}; choose from {sorted(MODEL_SIZES)}")
+    return dataclasses.replace(MODEL_SIZES[size], num_classes=num_classes, **overrides)
