@@ -47,6 +47,7 @@ def yolox_loss(outputs: torch.Tensor, grid: torch.Tensor, targets, num_classes: 
     """outputs (B, A, 5 + C) as the head gives; grid (A, 3); targets list of B (N_b, 5) [cls, cx, cy, w, h] px;
     valid (B,) bool (False → no loss from that element). Returns (loss, parts) with parts iou (weighted), obj, cls,
     l1, num_fg (foreground anchors per ground-truth box)."""
+    outputs = outputs.float()     # the loss is computed in fp32, also under autocast
     bsz, num_anchors, nch = outputs.shape
     if nch != 5 + num_classes or grid.shape[0] != num_anchors:
         raise ValueError(f"loss: outputs {tuple(outputs.shape)} do not match {num_classes} classes / "
