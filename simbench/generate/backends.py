@@ -1,0 +1,82 @@
+"""Execution backends for the job list: in-process, a spawn process pool, or Ray tasks.
+
+Every backend runs the same function, `simbench.generate.pipeline.run_job`, on the same jobs; results arrive in
+completion order (the files written do not depend on it). Process-pool workers set ``MUJOCO_GL=egl`` before
+anything imports MuJoCo; each worker keeps one renderer at a time.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any, Iterator, Sequence
+
+from simbench.generate.pipeline import run_job
+from simbench.generate.plan import SequenceJob
+
+
+def _worker_init() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+def run_serial(jobs: Sequence[SequenceJob], out_root: str, source_factory: str | None) -> Iterator[dict[str, Any]]:
+    """Run jobs one after the other in this process."""
+    _worker_init()
+    for job in jobs:
+        yield run_job(job, out_root, source_factory)
+
+
+def run_pool(jobs: Sequence[SequenceJob], out_root: str, source_factory: str | None,
+             workers: int) -> Iterator[dict[str, Any]]:
+    """Run jobs in a pool of `workers` spawned processes (at most `workers` jobs in flight)."""
+    ctx = multiprocessing.get_context("spawn")
+    pending = list(jobs)[::-1]
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as ex:
+        running: set = set()
+        try:
+            while pending or running:
+                while pending and len(running) < workers:
+                    running.add(ex.submit(run_job, pending.pop(), out_root, source_factory))
+                done, running = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    yield fut.result()
+        except BaseException:
+            for fut in running:
+                fut.cancel()
+            ex.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
+def run_ray(jobs: Sequence[SequenceJob], out_root: str, source_factory: str | None, address: str | None,
+            workers: int | None = None) -> Iterator[dict[str, Any]]:
+    """Run jobs as Ray tasks (1 CPU each) on the cluster at `address`, or on a local instance when `address` is
+    None/"" (``num_cpus=workers``). `out_root` must be visible at the same path on every node (shared storage)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import ray
+
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True,
+                                  "runtime_env": {"env_vars": {"MUJOCO_GL": "egl"}}}
+        if address:
+            ray.init(address=address, **kwargs)
+        else:
+            ray.init(num_cpus=workers or None, **kwargs)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1, max_retries=2)(run_job)
+        refs = [task.remote(job, out_root, source_factory) for job in jobs]
+        try:
+            while refs:
+                done, refs = ray.wait(refs, num_returns=1)
+                for ref in done:
+                    yield ray.get(ref)
+        except BaseException:
+            for ref in refs:
+                ray.cancel(ref, force=True)
+            raise
+    finally:
+        if started:
+            ray.shutdown()

@@ -1,0 +1,230 @@
+"""`generate_dataset`: validate, plan, resume, check disk space, run the jobs, write ``dataset.json``.
+
+Reliability rules (issue 4): every sequence folder appears by an atomic rename once complete; a rerun of the same
+command skips complete folders and deletes stale ``.tmp-*`` partials before redoing them; an output folder holding
+a dataset with a different config, or anything that is not one of our datasets, is refused before a byte is
+written; one generator at a time per output folder (an ``flock`` on ``OUT/.generate.lock``).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+from typing import Any, Iterator
+
+from chronofuse.errors import InputError
+from chronofuse.io import atomic_write_json
+from simbench.generate.backends import run_pool, run_ray, run_serial
+from simbench.generate.config import SPLIT_NAMES, GenerateConfig
+from simbench.generate.diskspace import check_free_space, estimate_bytes
+from simbench.generate.pipeline import CLASS_NAMES, TMP_PREFIX, generator_version, is_complete
+from simbench.generate.plan import SequenceJob, plan_jobs
+
+DATASET_JSON = "dataset.json"
+LOCK_NAME = ".generate.lock"
+
+
+def check_scene(name: str) -> None:
+    """Raise `InputError` for an unknown scene (asks `simbench.scenes.load_scene`)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from simbench.scenes import load_scene
+    load_scene(name)
+
+
+def git_commit() -> str | None:
+    """Commit of the source tree this package runs from (with ``-dirty`` if modified), or None."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"], cwd=here,
+                             capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
+        return None
+    return out.stdout.strip() or None
+
+
+def read_dataset_json(out: Path) -> dict[str, Any] | None:
+    p = Path(out) / DATASET_JSON
+    if not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{p}: corrupt dataset.json ({exc}); refusing to write into {out}") from None
+
+
+def check_output_folder(out: Path, config: GenerateConfig) -> None:
+    """Refuse `out` if it is a file, holds a dataset with another config, or holds something else."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: output exists and is not a folder")
+    existing = read_dataset_json(out)
+    if existing is not None:
+        if "timewarp" in existing or existing.get("format") != "simbench":
+            raise InputError(f"{out} holds a dataset that `simbench generate` did not write (timewarped or "
+                             f"foreign); refusing to write into it")
+        old = existing.get("config")
+        if old != config.to_dict():
+            diff = sorted(k for k in set(old or {}) | set(config.to_dict())
+                          if (old or {}).get(k) != config.to_dict().get(k))
+            raise InputError(f"{out} holds a dataset with a different config (differs in: {', '.join(diff)}); "
+                             f"use another --out or the same arguments to resume")
+        return
+    if out.is_dir():
+        other = [p.name for p in out.iterdir() if p.name != LOCK_NAME]
+        if other:
+            raise InputError(f"{out} is not empty and holds no {DATASET_JSON} (found {other[0]!r}); refusing to "
+                             f"write into it")
+
+
+class _Lock:
+    def __init__(self, out: Path) -> None:
+        self._fd = os.open(Path(out) / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self._fd)
+            raise InputError(f"another `simbench generate` is writing to {out}") from None
+
+    def release(self) -> None:
+        fcntl.flock(self._fd, fcntl.LOCK_UN)
+        os.close(self._fd)
+
+
+def remove_partials(out: Path) -> int:
+    """Delete stale ``.tmp-*`` folders/files left by an interrupted run; returns how many."""
+    n = 0
+    for speed_dir in Path(out).glob("speed_*x"):
+        for p in list(speed_dir.glob(f"*/{TMP_PREFIX}*")) + list(speed_dir.glob(f"*/*/{TMP_PREFIX}*")):
+            if p.is_dir():
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                p.unlink(missing_ok=True)
+            n += 1
+    return n
+
+
+def dataset_stats(out: Path, jobs: list[SequenceJob]) -> dict[str, Any]:
+    """Per speed and split: sequences, duration (s), events, boxes, boxes per class, bytes (from meta.json)."""
+    stats: dict[str, Any] = {}
+    total_bytes = 0
+    for job in jobs:
+        folder = Path(out) / job.rel_dir
+        if not is_complete(folder):
+            continue
+        meta = json.loads((folder / "meta.json").read_text())
+        c = meta.get("counts", {})
+        s = stats.setdefault(job.speed_name, {}).setdefault(job.split, {
+            "sequences": 0, "duration_s": 0.0, "events": 0, "boxes": 0, "boxes_per_class": {}, "bytes": 0})
+        nbytes = sum(f.stat().st_size for f in folder.iterdir() if f.is_file())
+        s["sequences"] += 1
+        s["duration_s"] += int(meta["duration_us"]) / 1e6
+        s["events"] += int(c.get("events", 0))
+        s["boxes"] += int(c.get("boxes", 0))
+        for k, v in c.get("boxes_per_class", {}).items():
+            s["boxes_per_class"][k] = s["boxes_per_class"].get(k, 0) + int(v)
+        s["bytes"] += nbytes
+        total_bytes += nbytes
+    for sp in stats.values():
+        for s in sp.values():
+            s["events_per_s"] = s["events"] / s["duration_s"] if s["duration_s"] else 0.0
+    return {"per_speed": stats, "total_bytes": total_bytes}
+
+
+def dataset_record(config: GenerateConfig, jobs: list[SequenceJob], complete: bool,
+                   stats: dict[str, Any] | None) -> dict[str, Any]:
+    """The content of ``dataset.json``."""
+    seqs: dict[str, dict[str, Any]] = {}
+    for j in jobs:
+        seqs.setdefault(j.name, {"index": j.index, "split": j.split, "seeds": {"scene": j.scene_seed,
+                                                                               "dvs": j.dvs_seed}})
+    splits = {s: sorted(n for n, v in seqs.items() if v["split"] == s) for s in SPLIT_NAMES}
+    return {
+        "format": "simbench",
+        "generator": {"name": "simbench generate", "version": generator_version(), "git_commit": git_commit()},
+        "config": config.to_dict(),
+        "config_sha256": config.digest(),
+        "speeds": {name: k for name, k in zip(config.speed_names, config.speeds)},
+        "seeds": {"dataset": config.seed, "sequences": {n: v["seeds"] for n, v in seqs.items()},
+                  "derivation": "numpy SeedSequence(entropy=seed, spawn_key=(index, stream)); "
+                                "stream 0 scene, 1 DVS, split permutation spawn_key=(2,)"},
+        "splits": splits,
+        "class_map": {str(i): n for i, n in enumerate(CLASS_NAMES)},
+        "complete": complete,
+        "stats": stats,
+    }
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    from tqdm import tqdm
+    return tqdm(total=total, initial=initial, unit="seq", desc="generate", disable=not enabled, dynamic_ncols=True,
+                mininterval=1.0)
+
+
+def generate_dataset(config: GenerateConfig, out: str | Path, workers: int = 1, ray_address: str | None = None,
+                     use_ray: bool = False, progress: bool = True, source_factory: str | None = None,
+                     check_space: bool = True) -> dict[str, Any]:
+    """Generate (or resume) the dataset of `config` under `out`. Returns the ``dataset.json`` record.
+
+    Args:
+        workers: processes (``> 1``: spawn pool; with Ray and no address: local ``num_cpus``).
+        use_ray, ray_address: run jobs as Ray tasks on the cluster at `ray_address` (None/"" → local instance).
+        progress: show a tqdm bar (sequences done, simulated s per wall s, ETA).
+        source_factory: test hook ``"module:function"`` replacing the MuJoCo source (see `pipeline`).
+    """
+    config.validate()
+    if int(workers) < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
+    check_scene(config.scene)
+    out = Path(out)
+    check_output_folder(out, config)
+    jobs = plan_jobs(config)
+    todo = [j for j in jobs if not is_complete(out / j.rel_dir)]
+    if check_space and todo:
+        check_free_space(out, estimate_bytes(todo))
+    out.mkdir(parents=True, exist_ok=True)
+    lock = _Lock(out)
+    try:
+        check_output_folder(out, config)  # again, under the lock
+        remove_partials(out)
+        if read_dataset_json(out) is None or todo:
+            atomic_write_json(out / DATASET_JSON, dataset_record(config, jobs, complete=False, stats=None))
+        done_before = len(jobs) - len(todo)
+        # longest jobs first (higher speed → more renders) for better load balance; output does not depend on it
+        order = sorted(todo, key=lambda j: (-j.speed, j.index))
+        if use_ray:
+            results: Iterator[dict[str, Any]] = run_ray(order, str(out), source_factory, ray_address,
+                                                        workers if workers > 1 else None)
+        elif workers > 1:
+            results = run_pool(order, str(out), source_factory, workers)
+        else:
+            results = run_serial(order, str(out), source_factory)
+        t0 = time.perf_counter()
+        sim_us = 0
+        with _progress(len(jobs), done_before, progress) as bar:
+            for res in results:
+                sim_us += int(res["duration_us"])
+                wall = max(time.perf_counter() - t0, 1e-9)
+                bar.set_postfix_str(f"{sim_us / 1e6 / wall:.3f} sim s/wall s", refresh=False)
+                bar.update(1)
+        missing = [j.rel_dir for j in jobs if not is_complete(out / j.rel_dir)]
+        if missing:
+            raise RuntimeError(f"{len(missing)} sequences incomplete after the run (first: {missing[0]})")
+        record = dataset_record(config, jobs, complete=True, stats=dataset_stats(out, jobs))
+        record["stats"]["wall_s_last_run"] = round(time.perf_counter() - t0, 3)
+        old = read_dataset_json(out)
+        if old is not None and old.get("complete") and not todo:
+            return old
+        atomic_write_json(out / DATASET_JSON, record)
+        return record
+    finally:
+        lock.release()
+
+
+__all__ = ["generate_dataset", "check_output_folder", "dataset_stats", "remove_partials"]

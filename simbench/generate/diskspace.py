@@ -1,0 +1,55 @@
+"""Free-space check against a conservative size estimate of the jobs still to run.
+
+The estimate uses an event rate per pixel and per second that grows linearly with the speed, Blosc-compressed
+bytes per event, and the size of the labels and optional frames. Constants were measured on the default recipe
+(``mixed``, 320×240, realistic DVS; see the README) and padded by `SAFETY`: they are an upper-bound guess, not a
+prediction of the exact size.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Sequence
+
+from chronofuse.errors import InputError
+from simbench.generate.plan import SequenceJob
+
+#: events per pixel per second at speed 1 (grows ∝ speed); generous vs. the measured rates
+EVENTS_PER_PX_S = 2.0
+#: compressed bytes per event in events.h5 (t i8 + x,y u2 + p u1 = 13 raw; Blosc lz4 + shuffle)
+BYTES_PER_EVENT = 6.0
+#: compressed bytes per RGB pixel in frames.h5
+BYTES_PER_RGB_PX = 1.5
+#: bytes per box (labels.npy), boxes per label time (upper guess)
+BYTES_PER_BOX, BOXES_PER_LABEL = 40, 8
+#: multiplicative margin
+SAFETY = 1.5
+
+
+def estimate_job_bytes(job: SequenceJob) -> int:
+    """Upper-guess size (bytes) of one sequence folder."""
+    c = job.config
+    px = int(c["width"]) * int(c["height"])
+    dur_s = int(c["duration_us"]) / 1e6
+    ev = EVENTS_PER_PX_S * px * dur_s * max(job.speed, 1.0) * BYTES_PER_EVENT
+    lab = BYTES_PER_BOX * BOXES_PER_LABEL * float(c["label_hz"]) * dur_s
+    frames = px * 3 * BYTES_PER_RGB_PX * float(c["frames_hz"]) * dur_s if c["frames"] else 0.0
+    return int(SAFETY * (ev + lab + frames) + 64 * 1024)
+
+
+def estimate_bytes(jobs: Sequence[SequenceJob]) -> int:
+    """Sum of `estimate_job_bytes`."""
+    return sum(estimate_job_bytes(j) for j in jobs)
+
+
+def check_free_space(out: Path, need_bytes: int) -> int:
+    """Raise `InputError` when the file system holding `out` has less than `need_bytes` free; returns free bytes."""
+    probe = Path(out)
+    while not probe.exists():
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    if free < need_bytes:
+        raise InputError(f"not enough free disk space at {probe}: need ~{need_bytes / 1e9:.2f} GB (estimate), "
+                         f"{free / 1e9:.2f} GB free")
+    return free

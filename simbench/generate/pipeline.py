@@ -1,0 +1,223 @@
+"""The per-sequence pipeline: adaptive renders → `simbench.events` → ``events.h5`` / ``labels.npy`` / ``meta.json``
+(/ ``frames.h5``), written into a temporary folder ``.tmp-<seq>-...`` that is renamed when complete.
+
+A job never holds the whole sequence in memory: events are appended to `chronofuse.io.EventsWriter` in chunks of
+`FLUSH_EVENTS` while rendering, frames one by one. Every stage is timed (`StageTimers`) and the seconds are stored
+in ``meta.json["timings"]`` (render, events, labels, io).
+
+The source of frames and labels is `simbench.sequence.SequenceSource` (MuJoCo). Library callers (tests) may inject
+another source with ``source_factory="module:function"``; the function takes a `SequenceJob` and returns an object
+with the same interface (``meta``, ``sample_times(lambda_px=)``, ``render(t_us, rgb=)``, ``label_times()``,
+``labels(t_us)``, ``close()``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import os
+import shutil
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from chronofuse.io import BBOX_DTYPE, CHUNK_EVENTS, EVENT_DTYPE, EventsWriter, atomic_write_json, save_labels
+from simbench.generate.frames import FramesWriter, frame_times
+from simbench.generate.plan import SequenceJob
+from simbench.generate.timers import StageTimers
+
+#: files that make a sequence folder complete
+SEQUENCE_FILES = ("events.h5", "labels.npy", "meta.json")
+#: events buffered before one append to the HDF5 file
+FLUSH_EVENTS = CHUNK_EVENTS
+#: prefix of in-progress sequence folders
+TMP_PREFIX = ".tmp-"
+#: class id -> name (CONTRACTS.md "Labels")
+CLASS_NAMES = ["drone", "bird", "insect"]
+
+
+def generator_version() -> str:
+    import simbench
+    return str(getattr(simbench, "__version__", "0"))
+
+
+def is_complete(folder: Path) -> bool:
+    """A finished sequence folder (created by rename, so existence of all files means complete)."""
+    return folder.is_dir() and all((folder / f).is_file() for f in SEQUENCE_FILES)
+
+
+def real_source(job: SequenceJob) -> Any:
+    """The product source: `simbench.sequence.SequenceSource` for this job."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from simbench.sequence import SequenceSource
+    c = job.config
+    return SequenceSource(scene=c["scene"], seed=job.scene_seed, speed=job.speed, width=c["width"],
+                          height=c["height"], duration_us=c["duration_us"], label_hz=c["label_hz"])
+
+
+def resolve_factory(spec: str | None) -> Callable[[SequenceJob], Any]:
+    """``None`` → `real_source`; ``"module:function"`` → that function (test injection)."""
+    if spec is None:
+        return real_source
+    mod, _, attr = spec.partition(":")
+    return getattr(importlib.import_module(mod), attr)
+
+
+def dvs_config(preset: str) -> Any:
+    from simbench.events import DVSConfig
+    return getattr(DVSConfig, preset)()
+
+
+def run_job(job: SequenceJob, out_root: str, source_factory: str | None = None) -> dict[str, Any]:
+    """Generate one sequence folder under `out_root` (skip if complete). Returns a summary dict.
+
+    Safe to call from process pools and Ray tasks (sets ``MUJOCO_GL=egl`` before MuJoCo is imported).
+    """
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    final = Path(out_root) / job.rel_dir
+    if is_complete(final):
+        return {"rel_dir": job.rel_dir, "skipped": True, "duration_us": job.duration_us}
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.parent / f"{TMP_PREFIX}{job.name}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir()
+    try:
+        meta = write_sequence(job, tmp, resolve_factory(source_factory))
+        try:
+            os.rename(tmp, final)
+        except OSError:
+            if is_complete(final):  # another worker (e.g. a retried Ray task) finished it first
+                shutil.rmtree(tmp, ignore_errors=True)
+                return {"rel_dir": job.rel_dir, "skipped": True, "duration_us": job.duration_us}
+            raise
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return {"rel_dir": job.rel_dir, "skipped": False, "duration_us": job.duration_us, "counts": meta["counts"],
+            "timings": meta["timings"]}
+
+
+def write_sequence(job: SequenceJob, folder: Path, factory: Callable[[SequenceJob], Any]) -> dict[str, Any]:
+    """Render, simulate and write one sequence into `folder` (which must exist). Returns its meta dict."""
+    from simbench.events import EventSimulator
+
+    c = job.config
+    w, h, duration = int(c["width"]), int(c["height"]), int(c["duration_us"])
+    timers = StageTimers()
+    wall0 = time.perf_counter()
+    with timers("render"):
+        src = factory(job)
+    try:
+        dvs = dvs_config(c["dvs"])
+        sim = EventSimulator(h, w, dvs, seed=job.dvs_seed)
+        with timers("labels"):
+            label_t = np.asarray(src.label_times(), dtype=np.int64)
+        with timers("render"):
+            render_t = np.fromiter(src.sample_times(lambda_px=float(c["lambda_px"])), dtype=np.int64)
+        frame_t = frame_times(duration, float(c["frames_hz"])) if c["frames"] else np.zeros(0, np.int64)
+        times = np.union1d(render_t, frame_t)
+        is_render = np.isin(times, render_t)
+        is_frame = np.isin(times, frame_t)
+
+        with timers("io"):
+            writer = EventsWriter(folder / "events.h5", h, w)
+            fwriter = FramesWriter(folder / "frames.h5", h, w) if c["frames"] else None
+        buf: list[np.ndarray] = []
+        nbuf = 0
+        n_events = n_on = 0
+        boxes: list[np.ndarray] = []
+        li = 0
+
+        def flush() -> None:
+            nonlocal buf, nbuf
+            if buf:
+                ev = np.concatenate(buf) if len(buf) > 1 else buf[0]
+                with timers("io"):
+                    writer.append(ev)
+                buf, nbuf = [], 0
+
+        def labels_until(t_end: int) -> None:
+            nonlocal li
+            with timers("labels"):
+                while li < label_t.size and label_t[li] <= t_end:
+                    b = src.labels(int(label_t[li]))
+                    if b.dtype != BBOX_DTYPE:
+                        raise TypeError(f"source labels must be BBOX_DTYPE, got {b.dtype}")
+                    if b.size:
+                        boxes.append(b)
+                    li += 1
+
+        try:
+            for t, r, f in zip(times.tolist(), is_render.tolist(), is_frame.tolist()):
+                labels_until(t)
+                with timers("render"):
+                    frame = src.render(t, rgb=bool(f))
+                if f and fwriter is not None:
+                    with timers("io"):
+                        fwriter.append(frame.rgb, t)
+                if not r:
+                    continue
+                with timers("events"):
+                    ev = sim.feed(frame.luminance, t)
+                    if ev.size and ev["t"][-1] >= duration:
+                        ev = ev[ev["t"] < duration]
+                if ev.size:
+                    if ev.dtype != EVENT_DTYPE:
+                        raise TypeError(f"simulator events must be EVENT_DTYPE, got {ev.dtype}")
+                    n_events += int(ev.size)
+                    n_on += int(np.count_nonzero(ev["p"]))
+                    buf.append(ev)
+                    nbuf += ev.size
+                    if nbuf >= FLUSH_EVENTS:
+                        flush()
+            labels_until(np.iinfo(np.int64).max)
+            flush()
+            with timers("io"):
+                writer.close(duration_us=duration)
+                if fwriter is not None:
+                    fwriter.close()
+        except BaseException:
+            writer.abort()
+            if fwriter is not None:
+                fwriter.close()
+            raise
+
+        with timers("labels"):
+            lab = np.concatenate(boxes).astype(BBOX_DTYPE) if boxes else np.zeros(0, BBOX_DTYPE)  # keep padding
+            lab = lab[np.argsort(lab["t"], kind="stable")]
+        with timers("io"):
+            save_labels(folder / "labels.npy", lab)
+        src_meta = dict(src.meta)
+    finally:
+        src.close()
+
+    classes, per_class = np.unique(lab["class_id"], return_counts=True)
+    meta = dict(src_meta)
+    meta.update({
+        "sequence": job.name,
+        "split": job.split,
+        "speed": job.speed,
+        "speed_name": job.speed_name,
+        "duration_us": duration,
+        "label_hz": float(c["label_hz"]),
+        "width": w,
+        "height": h,
+        "class_names": CLASS_NAMES,
+        "seeds": {"dataset": int(c["seed"]), "index": job.index, "scene": job.scene_seed, "dvs": job.dvs_seed},
+        "dvs": {"preset": c["dvs"], **dataclasses.asdict(dvs)},
+        "sampling": {"lambda_px": float(c["lambda_px"]), "renders": int(is_render.sum()),
+                     "frames_hz": float(c["frames_hz"]) if c["frames"] else None},
+        "counts": {"events": n_events, "events_on": n_on, "events_off": n_events - n_on, "boxes": int(lab.size),
+                   "label_times": int(label_t.size), "renders": int(is_render.sum()),
+                   "frames": int(is_frame.sum()) if c["frames"] else 0,
+                   "boxes_per_class": {CLASS_NAMES[int(k)] if int(k) < len(CLASS_NAMES) else str(int(k)): int(n)
+                                       for k, n in zip(classes, per_class)}},
+        "generator": {"name": "simbench generate", "version": generator_version()},
+    })
+    t = timers.as_dict()
+    t["total"] = round(time.perf_counter() - wall0, 6)
+    meta["timings"] = t
+    atomic_write_json(folder / "meta.json", meta)
+    return meta

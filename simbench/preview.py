@@ -1,0 +1,86 @@
+"""`simbench preview`: a sequence's events as video frames (ON/OFF colours) with its boxes, via OpenCV.
+
+Frame i shows the events of ``(t_i − window, t_i]`` (t_i = start + (i+1)/fps) on a dark background — ON (p=1)
+blue, OFF (p=0) red (BGR) — and the boxes of the latest label time ≤ t_i, coloured by class.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from chronofuse.datasets import load_sequence
+from chronofuse.errors import InputError
+
+#: BGR colours
+ON_BGR = (255, 150, 30)
+OFF_BGR = (40, 40, 235)
+BACKGROUND_BGR = (20, 20, 20)
+CLASS_BGR = [(0, 220, 255), (80, 220, 80), (230, 80, 230)]
+
+
+def event_frame(events: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(H, W, 3) uint8 BGR image: background, then OFF and ON pixels (the later event of a pixel wins)."""
+    img = np.empty((height, width, 3), np.uint8)
+    img[:] = BACKGROUND_BGR
+    if events.size:
+        col = np.where(events["p"][:, None] == 1, np.array(ON_BGR, np.uint8), np.array(OFF_BGR, np.uint8))
+        img[events["y"], events["x"]] = col
+    return img
+
+
+def draw_boxes(img: np.ndarray, boxes: np.ndarray, scale: float, class_names: list[str]) -> None:
+    """Draw BBOX_DTYPE boxes (px of the sensor) onto `img` scaled by `scale`."""
+    for b in boxes:
+        c = int(b["class_id"])
+        col = CLASS_BGR[c % len(CLASS_BGR)]
+        x0, y0 = int(round(b["x"] * scale)), int(round(b["y"] * scale))
+        x1, y1 = int(round((b["x"] + b["w"]) * scale)), int(round((b["y"] + b["h"]) * scale))
+        cv2.rectangle(img, (x0, y0), (x1, y1), col, 1)
+        name = class_names[c] if c < len(class_names) else str(c)
+        cv2.putText(img, f"{name} {int(b['track_id'])}", (x0, max(y0 - 3, 8)), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.35, col, 1, cv2.LINE_AA)
+
+
+def render_preview(seq_path: str | Path, out: str | Path, fps: float = 30.0, window_ms: float | None = None,
+                   start_s: float = 0.0, duration_s: float | None = None, scale: int = 2) -> dict[str, Any]:
+    """Write an mp4 (``mp4v``) preview of one sequence folder; returns ``{"frames", "width", "height"}``."""
+    if fps <= 0 or scale < 1:
+        raise InputError(f"need fps > 0 and scale >= 1 (got {fps}, {scale})")
+    out = Path(out)
+    with load_sequence(seq_path, format="simbench") as seq:
+        h, w = seq.height, seq.width
+        step = 1e6 / fps
+        window = int(round(window_ms * 1000)) if window_ms else int(round(step))
+        t0 = int(round(start_s * 1e6))
+        t_end = seq.duration_us if duration_s is None else min(seq.duration_us, t0 + int(round(duration_s * 1e6)))
+        n = max(int((t_end - t0) // step), 0)
+        if n == 0:
+            raise InputError(f"{seq_path}: nothing to preview between {t0} and {t_end} µs")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".tmp-{out.stem}.mp4")
+        vw = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w * scale, h * scale))
+        if not vw.isOpened():
+            raise InputError(f"{out}: OpenCV cannot open an mp4 writer")
+        lab = seq.labels
+        lt = np.unique(lab["t"])
+        try:
+            for i in range(n):
+                t = t0 + int(round((i + 1) * step))
+                ev = seq.read_events(t - window + 1, t + 1)
+                img = event_frame(ev, h, w)
+                if scale > 1:
+                    img = cv2.resize(img, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
+                j = np.searchsorted(lt, t, side="right") - 1
+                if j >= 0:
+                    draw_boxes(img, lab[lab["t"] == lt[j]], scale, seq.class_names)
+                cv2.putText(img, f"t={t / 1e6:.3f}s", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (200, 200, 200), 1,
+                            cv2.LINE_AA)
+                vw.write(img)
+        finally:
+            vw.release()
+        tmp.replace(out)
+    return {"frames": n, "width": w * scale, "height": h * scale, "out": str(out)}

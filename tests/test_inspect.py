@@ -1,0 +1,65 @@
+"""`simbench inspect` statistics (exact on a hand-made dataset) and `simbench preview` video output."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from chronofuse.io import BBOX_DTYPE
+from simbench.cli import main
+from simbench.inspect import dataset_summary, track_speeds
+from simbench.preview import event_frame, ON_BGR, OFF_BGR
+from chronofuse.io import make_events
+from test_generate_fake import write_tiny_sequence
+
+
+def test_track_speeds_exact():
+    b = np.zeros(5, BBOX_DTYPE)
+    b["t"] = [0, 0, 100_000, 100_000, 300_000]
+    b["track_id"] = [1, 2, 1, 2, 1]
+    b["x"] = [0, 10, 3, 10, 9]   # track 1: 3 px / 0.1 s, then 6 px / 0.2 s; track 2: (dx,dy)=(0,4) in 0.1 s
+    b["y"] = [0, 0, 4, 4, 12]
+    b["w"] = b["h"] = 5
+    s = np.sort(track_speeds(b))
+    assert np.allclose(s, sorted([50.0, 40.0, 50.0]))
+
+
+def test_inspect_summary(tmp_path, capsys):
+    root = tmp_path / "ds"
+    write_tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=1, n_events=3000, duration_us=1_000_000)
+    write_tiny_sequence(root / "speed_1x" / "train" / "seq_0001", seed=2, n_events=1000, duration_us=1_000_000)
+    write_tiny_sequence(root / "speed_2x" / "val" / "seq_0002", seed=3, n_events=500, duration_us=500_000)
+    s = dataset_summary(root)
+    assert list(s) == ["speed_1x/train", "speed_2x/val"]
+    a = s["speed_1x/train"]
+    assert a["sequences"] == 2 and a["duration_s"] == 2.0 and a["events_per_s"] == 2000.0
+    assert a["boxes_per_class"] == {"drone": 40, "insect": 40}
+    # track 1 moves at 30 px/s, track 2 at 10 px/s, equally often -> median 20, P90 30
+    sp = a["object_speed_px_s"]
+    assert sp["median"] == pytest.approx(20.0, rel=1e-4) and sp["p90"] == pytest.approx(30.0, rel=1e-4)
+    assert s["speed_2x/val"]["events_per_s"] == 1000.0
+    assert main(["inspect", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert "speed_1x/train" in out and "drone=40" in out
+    assert main(["inspect", str(tmp_path / "missing")]) == 2
+
+
+def test_event_frame_colours():
+    ev = make_events([1, 2, 3], [0, 1, 1], [0, 0, 2], [1, 0, 1])
+    img = event_frame(ev, 4, 3)
+    assert tuple(img[0, 0]) == ON_BGR and tuple(img[0, 1]) == OFF_BGR and tuple(img[2, 1]) == ON_BGR
+    assert tuple(img[3, 2]) != ON_BGR and tuple(img[3, 2]) != OFF_BGR
+
+
+def test_preview_writes_video(tmp_path, capsys):
+    write_tiny_sequence(tmp_path / "seq", n_events=3000, duration_us=500_000)
+    out = tmp_path / "p.mp4"
+    assert main(["preview", str(tmp_path / "seq"), "--out", str(out), "--fps", "20"]) == 0
+    cap = cv2.VideoCapture(str(out))
+    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, frame = cap.read()
+    cap.release()
+    assert ok and n == 10 and frame.shape == (96, 128, 3)
+    assert main(["preview", str(tmp_path / "nope"), "--out", str(out)]) == 2
+    capsys.readouterr()
