@@ -1,0 +1,111 @@
+"""Inference helpers used by evaluation: load a trained checkpoint, run it causally over a sequence.
+
+    model, cfg = load_checkpoint("runs/x/last.pt")
+    preds = predict_sequence(model, seq, cfg.data)          # BBOX_DTYPE, t = t_k (observation cutoff)
+
+Step k reads only the events with t in (t_k − T_win, t_k] (``seq.read_events(t_k − T_win + 1, t_k + 1)``), and the
+recurrent state / fusion cache only carries earlier steps, so predictions stamped t_k depend on events ≤ t_k only.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from chronofuse.data.config import DataConfig
+from chronofuse.data.windows import SequenceSteps
+from chronofuse.datasets import Sequence
+from chronofuse.errors import InputError
+from chronofuse.io import BBOX_DTYPE
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu"):
+    """(model in eval mode, TrainConfig) from a `chronofuse train` checkpoint (last.pt / best.pt).
+
+    Raises `InputError` for a missing, corrupt or foreign file, or weights that do not fit the recorded model.
+    """
+    from chronofuse.models import build_model
+    from chronofuse.train.checkpoint import read_checkpoint
+    from chronofuse.train.config import TrainConfig
+
+    ckpt = read_checkpoint(path, map_location=map_location)
+    try:
+        cfg = TrainConfig.from_dict(ckpt["train_config"])
+        info = ckpt.get("model_info") or {"size": cfg.size, "variant": cfg.variant, "num_classes": cfg.num_classes}
+        model = build_model(size=info["size"], variant=info["variant"], num_classes=int(info["num_classes"]))
+        model.load_state_dict(ckpt["model"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise InputError(f"{path}: checkpoint does not describe a loadable model ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    model.to(map_location).eval()
+    return model, cfg
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def detections_to_boxes(det: np.ndarray, t_us: int, height: int, width: int) -> np.ndarray:
+    """(N, 6) [x, y, w, h, score, class] px (possibly on the padded frame) → `BBOX_DTYPE` clipped to the
+    sensor (zero-area boxes dropped), t = `t_us`, class_confidence = score, track_id 0."""
+    if det.shape[0] == 0:
+        return np.zeros(0, dtype=BBOX_DTYPE)
+    x1 = np.clip(det[:, 0], 0, width)
+    y1 = np.clip(det[:, 1], 0, height)
+    x2 = np.clip(det[:, 0] + det[:, 2], 0, width)
+    y2 = np.clip(det[:, 1] + det[:, 3], 0, height)
+    keep = (x2 > x1) & (y2 > y1)
+    out = np.zeros(int(keep.sum()), dtype=BBOX_DTYPE)
+    out["t"] = t_us
+    out["x"], out["y"] = x1[keep], y1[keep]
+    out["w"], out["h"] = (x2 - x1)[keep], (y2 - y1)[keep]
+    out["class_id"] = det[keep, 5].astype(np.uint32)
+    out["class_confidence"] = det[keep, 4]
+    return out
+
+
+@torch.no_grad()
+def predict_sequence(model: torch.nn.Module, seq: Sequence, data_cfg: DataConfig, conf_threshold: float = 0.1,
+                     nms_threshold: float = 0.45, device: str | torch.device = "cpu",
+                     timings: list | None = None) -> np.ndarray:
+    """Predictions for every step of `seq` (`BBOX_DTYPE`, sorted by t, t = t_k, class_confidence = score).
+
+    `timings`, if given, receives one dict per step: ``repr_ms`` (event read + histogram), ``inference_ms``
+    (model step), ``postprocess_ms`` (decode + NMS + conversion), wall-clock ms (CUDA synchronised).
+    """
+    device = torch.device(device)
+    steps = SequenceSteps(seq, data_cfg, cache=None)
+    H, W = steps.height, steps.width
+    model.eval()
+    state = None
+    out = []
+    for k in range(len(steps)):
+        t0 = time.perf_counter()
+        x = torch.from_numpy(steps.histogram(k)).to(device).float()[None]
+        _sync(device)
+        t1 = time.perf_counter()
+        outputs, state = model(x, state, torch.tensor([k == 0], device=device))
+        _sync(device)
+        t2 = time.perf_counter()
+        det = model.postprocess(outputs, conf_threshold=conf_threshold, nms_threshold=nms_threshold)[0]
+        out.append(detections_to_boxes(det.cpu().numpy(), int(steps.t[k]), H, W))
+        t3 = time.perf_counter()
+        if timings is not None:
+            timings.append({"repr_ms": (t1 - t0) * 1e3, "inference_ms": (t2 - t1) * 1e3,
+                            "postprocess_ms": (t3 - t2) * 1e3})
+    return np.concatenate(out) if out else np.zeros(0, dtype=BBOX_DTYPE)
+
+
+def predict_sequences(model: torch.nn.Module, sequences: list[Sequence], data_cfg: DataConfig,
+                      **kwargs) -> dict[str, np.ndarray]:
+    """`predict_sequence` for several sequences: {sequence name: predictions}. Names must be unique."""
+    res: dict[str, np.ndarray] = {}
+    for s in sequences:
+        if s.name in res:
+            raise InputError(f"duplicate sequence name {s.name!r}")
+        res[s.name] = predict_sequence(model, s, data_cfg, **kwargs)
+    return res

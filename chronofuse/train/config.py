@@ -1,0 +1,102 @@
+"""`TrainConfig`: everything that defines a training run (saved in every checkpoint and in ``OUT/config.json``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from chronofuse.data.config import DataConfig
+from chronofuse.errors import InputError
+
+#: RVT's reference recipe (config/general.yaml, Gen1): lr 2e-4 at batch 8, AdamW without weight decay, OneCycle
+#: (linear, pct_start 0.005, div 25, final lr = max lr / 1e4, no momentum cycling), gradient clipping at 1.0.
+RVT_BASE_LR = 2e-4
+RVT_BASE_BATCH = 8
+
+
+def scaled_lr(global_batch: int, base_lr: float = RVT_BASE_LR, base_batch: int = RVT_BASE_BATCH) -> float:
+    """Square-root scaling of RVT's lr with the global batch size (RVT's 1Mpx run: 2 GPUs × 12 → 2e-4·√3 =
+    3.46e-4, the value in its config/experiment/gen4/default.yaml)."""
+    return base_lr * math.sqrt(global_batch / base_batch)
+
+
+@dataclass
+class TrainConfig:
+    """A training run.
+
+    Attributes (units in brackets):
+        data_dir, format, split, val_split, speeds: where the sequences come from (`chronofuse.data.open_sequences`);
+            val_split None → no validation.
+        variant, size, num_classes: the model (`chronofuse.models.build_model`); num_classes None → from the data.
+        data: windows, stride, horizon, targets, augmentation.
+        steps: optimizer steps; batch_size: rows per process per step; seq_len: L steps per row (truncated BPTT).
+        lr: peak learning rate, None → `scaled_lr(batch_size · world_size)`; weight_decay, clip_grad (max grad
+            norm, 0 = off), pct_start, div_factor, final_div_factor (final lr = lr / final_div_factor, RVT's meaning).
+        stream_fraction: share of batch rows that stream (RVT mixed: 0.5); augment: training augmentation on/off.
+        val_every, ckpt_every, log_every: in steps (0 = only at the end); val_batches: limit (None = all).
+        seed: all randomness; threads: torch CPU threads (None = torch default); device: auto | cpu | cuda.
+        init: checkpoint whose matching weights initialise the model (e.g. an rvt run).
+    """
+
+    data_dir: str = ""
+    format: str = "simbench"
+    split: str = "train"
+    val_split: str | None = "val"
+    speeds: list[str] | None = None
+    variant: str = "chronofuse"
+    size: str = "nano"
+    num_classes: int | None = None
+    data: DataConfig = field(default_factory=DataConfig)
+    steps: int = 1000
+    batch_size: int = 8
+    seq_len: int = 5
+    lr: float | None = None
+    weight_decay: float = 0.0
+    clip_grad: float = 1.0
+    pct_start: float = 0.005
+    div_factor: float = 25.0
+    final_div_factor: float = 1e4
+    stream_fraction: float = 0.5
+    augment: bool = True
+    val_every: int = 500
+    val_batches: int | None = None
+    ckpt_every: int = 500
+    log_every: int = 10
+    seed: int = 0
+    threads: int | None = None
+    device: str = "auto"
+    init: str | None = None
+
+    def validate(self) -> "TrainConfig":
+        if not self.data_dir:
+            raise InputError("train: --data is required")
+        for name in ("steps", "batch_size", "seq_len"):
+            if int(getattr(self, name)) < 1:
+                raise InputError(f"train: {name} must be >= 1, got {getattr(self, name)}")
+        for name in ("val_every", "ckpt_every", "log_every"):
+            if int(getattr(self, name)) < 0:
+                raise InputError(f"train: {name} must be >= 0, got {getattr(self, name)}")
+        if self.lr is not None and not (self.lr > 0 and math.isfinite(self.lr)):
+            raise InputError(f"train: lr must be a positive number, got {self.lr}")
+        if self.weight_decay < 0 or self.clip_grad < 0:
+            raise InputError("train: weight_decay and clip_grad must be >= 0")
+        if not 0 < self.pct_start < 1 or self.div_factor <= 0 or self.final_div_factor <= 0:
+            raise InputError("train: need 0 < pct_start < 1 and positive div factors")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise InputError(f"train: device must be auto, cpu or cuda, got {self.device!r}")
+        if self.threads is not None and self.threads < 1:
+            raise InputError(f"train: threads must be >= 1, got {self.threads}")
+        self.data.validate()
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        kw = {k: v for k, v in d.items() if k in known}
+        if isinstance(kw.get("data"), dict):
+            kw["data"] = DataConfig.from_dict(kw["data"])
+        return cls(**kw)

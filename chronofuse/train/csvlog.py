@@ -1,0 +1,38 @@
+"""CSV training log (``OUT/log.csv``), appended row by row (survives interruption and resume)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+COLUMNS = ["step", "lr", "train_loss", "train_iou", "train_obj", "train_cls", "samples_per_s", "val_loss",
+           "val_loss_obs", "elapsed_s"]
+
+
+class CSVLog:
+    """Append rows with the `COLUMNS` (missing values empty)."""
+
+    def __init__(self, path: str | Path, enabled: bool = True) -> None:
+        self.path = Path(path)
+        self.enabled = enabled
+        if enabled and not self.path.exists():
+            with open(self.path, "w", newline="") as f:
+                csv.writer(f).writerow(COLUMNS)
+
+    def write(self, **row: float | int | None) -> None:
+        if not self.enabled:
+            return
+        unknown = set(row) - set(COLUMNS)
+        if unknown:
+            raise KeyError(f"CSVLog: unknown columns {sorted(unknown)}")
+        vals = []
+        for c in COLUMNS:
+            v = row.get(c)
+            vals.append("" if v is None else (f"{v:.6g}" if isinstance(v, float) else str(v)))
+        with open(self.path, "a", newline="") as f:
+            csv.writer(f).writerow(vals)
+
+
+def read_log(path: str | Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
