@@ -17,6 +17,10 @@ from chronofuse.errors import InputError
 #: format name -> module providing `open_sequence(path, **options) -> Sequence` (and `find_sequences(root)`)
 FORMATS: dict[str, str] = {
     "simbench": "chronofuse.datasets.simbench",
+    "gen4": "chronofuse.datasets.gen4",
+    "rvt": "chronofuse.datasets.rvt",
+    "fred": "chronofuse.datasets.fred",
+    "evflying": "chronofuse.datasets.evflying",
 }
 
 

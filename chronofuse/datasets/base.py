@@ -46,3 +46,22 @@ class Sequence:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+@dataclass
+class IndexedSequence(Sequence):
+    """A `Sequence` whose events can also be read by index in file order (for validation and full scans).
+
+    Attributes:
+        num_events: number of events in the file.
+        index_reader: ``(i0, i1) -> EVENT_DTYPE`` events ``[i0, i1)`` in file order (not filtered by time).
+    """
+
+    num_events: int = 0
+    index_reader: Callable[[int, int], np.ndarray] | None = None
+
+    def read_index(self, i0: int, i1: int) -> np.ndarray:
+        """Events ``[i0, i1)`` in file order (`EVENT_DTYPE`)."""
+        if self.index_reader is None:
+            raise NotImplementedError(f"{self.name}: index reads not available")
+        return self.index_reader(int(i0), int(i1))

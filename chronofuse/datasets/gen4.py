@@ -1,0 +1,300 @@
+"""The 1 Mpx / Gen4 automotive detection dataset (Prophesee, Perot et al. NeurIPS 2020), 1280×720.
+
+A sequence is one events file with its boxes beside it::
+
+    <seq>_td.dat  or  <seq>_td.h5        events
+    <seq>_bbox.npy                       boxes (Prophesee box dtype)
+
+* ``.dat`` (Prophesee DAT v2): header lines starting with ``%`` (``% Height 720``, ``% Width 1280``, ...), then one
+  byte event type and one byte event size (8), then 8-byte little-endian records ``t`` (u4, µs) and a packed
+  ``i4`` v with ``x = v & 0x3FFF``, ``y = (v & 0x0FFFC000) >> 14``, ``p = (v >> 28) & 1``. Read through
+  ``np.memmap``: a window read bisects the time column (O(log n) pages), nothing else is loaded.
+* ``.h5``: ``/events/{x,y,p,t}`` (Blosc via hdf5plugin), optional ``/events/height|width`` (default 1280×720),
+  read lazily by `chronofuse.io.EventsReader`. Polarity -1/1 or 0/1 is mapped to 0/1.
+* ``_bbox.npy``: `BBOX_DTYPE`; older files name the fields ``ts`` and ``confidence`` — both are accepted.
+
+Classes: the files use 7 ids (0 pedestrian, 1 two-wheeler, 2 car, 3 truck, 4 bus, 5 traffic sign, 6 traffic light);
+the official mAP (and RVT) uses the first 3, so by default boxes of ids >= 3 are dropped (``keep_classes``).
+Prophesee's evaluation filter (``filter_boxes=True``) drops boxes with ``t <= 0.5 s``, diagonal < 60 px or a side
+< 20 px, measured at full resolution. ``downsample=True`` halves the sensor (x//2, y//2, boxes /2, 640×360).
+Suggested windows: 50 ms (``seq.meta["window_us"]``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from chronofuse.datasets.base import IndexedSequence
+from chronofuse.errors import InputError
+from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE, EventsReader, empty_events, validate_boxes
+
+#: all 7 Gen4 label ids, in order
+ALL_CLASS_NAMES = ["pedestrian", "two-wheeler", "car", "truck", "bus", "traffic sign", "traffic light"]
+#: the 3 classes of the official evaluation
+CLASS_NAMES = ALL_CLASS_NAMES[:3]
+HEIGHT, WIDTH = 720, 1280
+WINDOW_US = 50_000
+#: Prophesee evaluation filter (full resolution)
+SKIP_TS_US = 500_000
+MIN_BOX_DIAG = 60
+MIN_BOX_SIDE = 20
+
+_DAT_RECORD = np.dtype([("t", "<u4"), ("v", "<i4")])
+_EVENT_SUFFIXES = ("_td.dat", "_td.h5", ".dat", ".h5")
+
+
+# -- boxes ------------------------------------------------------------------------------------------------------
+def to_bbox_dtype(arr: np.ndarray, what: str = "labels") -> np.ndarray:
+    """Convert a Prophesee/RVT box array (fields ``t``|``ts``, x, y, w, h, class_id, optional track_id,
+    ``class_confidence``|``confidence``) to `BBOX_DTYPE`, stably sorted by t."""
+    names = getattr(getattr(arr, "dtype", None), "names", None)
+    if not isinstance(arr, np.ndarray) or names is None or arr.ndim != 1:
+        raise InputError(f"{what}: expected a 1-D structured box array, got "
+                         f"{getattr(arr, 'dtype', type(arr).__name__)} {getattr(arr, 'shape', '')}")
+    tname = "t" if "t" in names else "ts" if "ts" in names else None
+    missing = [n for n in ("x", "y", "w", "h", "class_id") if n not in names]
+    if tname is None or missing:
+        raise InputError(f"{what}: box array lacks field(s) {['t|ts'] if tname is None else missing} "
+                         f"(has {list(names)})")
+    out = np.zeros(arr.size, dtype=BBOX_DTYPE)
+    out["t"] = arr[tname]
+    for f in ("x", "y", "w", "h", "class_id"):
+        out[f] = arr[f]
+    if "track_id" in names:
+        out["track_id"] = arr["track_id"]
+    conf = "class_confidence" if "class_confidence" in names else "confidence" if "confidence" in names else None
+    out["class_confidence"] = arr[conf] if conf else 1.0
+    if out.size and np.any(np.diff(out["t"]) < 0):
+        out = out[np.argsort(out["t"], kind="stable")]
+    return validate_boxes(out, what=what)
+
+
+def load_boxes_npy(path: Path) -> np.ndarray:
+    """Load a ``_bbox.npy`` file (either dtype) as `BBOX_DTYPE`."""
+    if not path.is_file():
+        raise InputError(f"{path}: boxes file not found")
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except Exception as exc:  # noqa: BLE001 - numpy raises several types for corrupt files
+        raise InputError(f"{path}: cannot read boxes ({type(exc).__name__}: {exc})") from None
+    return to_bbox_dtype(arr, what=str(path))
+
+
+def prophesee_filter(boxes: np.ndarray, skip_ts_us: int = SKIP_TS_US, min_box_diag: float = MIN_BOX_DIAG,
+                     min_box_side: float = MIN_BOX_SIDE) -> np.ndarray:
+    """Prophesee's ``filter_boxes``: keep boxes with ``t > skip_ts_us``, diagonal >= `min_box_diag` and both sides
+    >= `min_box_side` (px, at the boxes' resolution)."""
+    w, h = boxes["w"].astype(np.float64), boxes["h"].astype(np.float64)
+    keep = (boxes["t"] > skip_ts_us) & (w * w + h * h >= float(min_box_diag) ** 2)
+    keep &= (w >= min_box_side) & (h >= min_box_side)
+    return boxes[keep]
+
+
+# -- .dat -------------------------------------------------------------------------------------------------------
+def read_dat_header(path: Path) -> tuple[dict[str, str], int, int, int]:
+    """Parse a DAT header: returns (key -> value, offset of the first record, event type, event size)."""
+    header: dict[str, str] = {}
+    with open(path, "rb") as f:
+        while True:
+            pos = f.tell()
+            first = f.read(1)
+            if first != b"%":
+                f.seek(pos)
+                break
+            line = f.readline()
+            if not line.endswith(b"\n"):
+                raise InputError(f"{path}: truncated DAT header")
+            text = line.decode("latin-1").strip()
+            key, _, value = text.partition(" ")
+            if key:
+                header[key] = value.strip()
+        pair = f.read(2)
+        if len(pair) < 2:
+            raise InputError(f"{path}: truncated DAT file (no event type/size bytes after the header)")
+        return header, f.tell(), pair[0], pair[1]
+
+
+class DatReader:
+    """Lazy reader of a Prophesee ``.dat`` CD file through ``np.memmap`` (see module docstring)."""
+
+    def __init__(self, path: str | os.PathLike, height: int | None = None, width: int | None = None) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise InputError(f"{self.path}: events file not found")
+        self.header, offset, ev_type, ev_size = read_dat_header(self.path)
+        if ev_size != 8:
+            raise InputError(f"{self.path}: unsupported DAT event size {ev_size} (expected 8 bytes; type {ev_type})")
+        nbytes = self.path.stat().st_size - offset
+        if nbytes % 8:
+            raise InputError(f"{self.path}: truncated DAT file ({nbytes % 8} trailing bytes after "
+                             f"{nbytes // 8} records)")
+        self.num_events = nbytes // 8
+        try:
+            self.height = int(self.header.get("Height", height if height is not None else HEIGHT))
+            self.width = int(self.header.get("Width", width if width is not None else WIDTH))
+        except ValueError:
+            raise InputError(f"{self.path}: bad Height/Width in DAT header") from None
+        self._mm = (np.memmap(self.path, dtype=_DAT_RECORD, mode="r", offset=offset, shape=(self.num_events,))
+                    if self.num_events else np.zeros(0, _DAT_RECORD))
+        self._t = self._mm["t"]
+
+    def index_of(self, t_us: int) -> int:
+        """First record index with ``t >= t_us`` (bisection on the memory-mapped time column)."""
+        t_us = min(max(int(t_us), 0), 1 << 32)
+        return int(np.searchsorted(self._t, t_us, side="left"))
+
+    def read_index(self, i0: int, i1: int) -> np.ndarray:
+        """Records ``[i0, i1)`` decoded to `EVENT_DTYPE`."""
+        i0, i1 = max(0, int(i0)), min(self.num_events, int(i1))
+        if i1 <= i0:
+            return empty_events()
+        rec = np.asarray(self._mm[i0:i1])
+        v = rec["v"]
+        ev = np.empty(rec.size, dtype=EVENT_DTYPE)
+        ev["t"] = rec["t"]
+        ev["x"] = v & 0x3FFF
+        ev["y"] = (v & 0x0FFFC000) >> 14
+        ev["p"] = (v >> 28) & 1
+        return ev
+
+    def read(self, t0_us: int, t1_us: int) -> np.ndarray:
+        """Events with ``t0_us <= t < t1_us``."""
+        if t1_us <= t0_us:
+            return empty_events()
+        return self.read_index(self.index_of(t0_us), self.index_of(t1_us))
+
+    @property
+    def t_last(self) -> int:
+        return int(self._t[-1]) if self.num_events else 0
+
+    def close(self) -> None:
+        mm = getattr(self._mm, "_mmap", None)
+        self._t = self._mm = np.zeros(0, _DAT_RECORD)
+        if mm is not None:
+            mm.close()
+
+
+class _H5Reader:
+    """`EventsReader` with Gen4 defaults (1280×720 when the file has no size) and polarity mapped to 0/1."""
+
+    def __init__(self, path: Path, height: int | None, width: int | None) -> None:
+        self._r = EventsReader(path, height=height or HEIGHT, width=width or WIDTH)
+        self.path, self.height, self.width, self.num_events = path, self._r.height, self._r.width, self._r.num_events
+
+    @staticmethod
+    def _fix(ev: np.ndarray) -> np.ndarray:
+        ev["p"] = ev["p"] == 1  # -1 (read back as 255) or 0 -> 0, 1 -> 1
+        return ev
+
+    def read_index(self, i0: int, i1: int) -> np.ndarray:
+        return self._fix(self._r.read_index(i0, i1))
+
+    def read(self, t0_us: int, t1_us: int) -> np.ndarray:
+        return self._fix(self._r.read(t0_us, t1_us))
+
+    @property
+    def t_last(self) -> int:
+        return self._r.t_last
+
+    def close(self) -> None:
+        self._r.close()
+
+
+# -- sequences --------------------------------------------------------------------------------------------------
+def _stem(path: Path) -> str:
+    name = path.name
+    for suf in _EVENT_SUFFIXES:
+        if name.endswith(suf):
+            return name[: -len(suf)]
+    return path.stem
+
+
+def _halve(ev: np.ndarray) -> np.ndarray:
+    ev["x"] //= 2
+    ev["y"] //= 2
+    return ev
+
+
+def open_sequence(path: Path, downsample: bool = False, filter_boxes: bool = False,
+                  keep_classes: tuple[int, ...] | None = (0, 1, 2), height: int | None = None,
+                  width: int | None = None, labels: str | Path | None = None) -> IndexedSequence:
+    """Open a Gen4 sequence: `path` is the ``<seq>_td.dat``/``<seq>_td.h5`` file (or a folder holding exactly one).
+
+    Args:
+        downsample: halve the resolution (events x//2, y//2; boxes /2; height, width halved).
+        filter_boxes: apply Prophesee's evaluation filter (t <= 0.5 s, diagonal < 60, side < 20 at full res).
+        keep_classes: label ids kept (default the official 3); None keeps all 7.
+        height, width: sensor size when the file does not state it (default 720, 1280).
+        labels: boxes file (default ``<seq>_bbox.npy`` beside the events).
+    """
+    path = Path(path)
+    if path.is_dir():
+        found = find_sequences(path)
+        if len(found) != 1:
+            raise InputError(f"{path}: expected one Gen4 events file (*_td.dat|*_td.h5 with *_bbox.npy), "
+                             f"found {len(found)}")
+        path = found[0]
+    if not path.is_file():
+        raise InputError(f"{path}: events file not found")
+    if path.suffix == ".dat":
+        reader = DatReader(path, height, width)
+        source = "dat"
+    elif path.suffix in (".h5", ".hdf5"):
+        reader = _H5Reader(path, height, width)
+        source = "h5"
+    else:
+        raise InputError(f"{path}: not a Gen4 events file (expected .dat or .h5)")
+    try:
+        stem = _stem(path)
+        boxes = load_boxes_npy(Path(labels) if labels else path.with_name(f"{stem}_bbox.npy"))
+        if keep_classes is not None:
+            boxes = boxes[np.isin(boxes["class_id"], np.asarray(keep_classes, np.int64))]
+        if filter_boxes:
+            boxes = prophesee_filter(boxes)
+    except BaseException:
+        reader.close()
+        raise
+    names = ALL_CLASS_NAMES if keep_classes is None else [ALL_CLASS_NAMES[c] if c < len(ALL_CLASS_NAMES)
+                                                          else str(c) for c in range(max(keep_classes) + 1)]
+    h, w = reader.height, reader.width
+    scale = 2 if downsample else 1
+    if downsample:
+        boxes = boxes.copy()
+        for f in ("x", "y", "w", "h"):
+            boxes[f] /= 2
+        h, w = h // 2, w // 2
+    last_box = int(boxes["t"][-1]) + 1 if boxes.size else 0
+    duration = max(reader.t_last + 1 if reader.num_events else 0, last_box)
+    read = (lambda t0, t1: _halve(reader.read(t0, t1))) if downsample else reader.read
+    read_index = (lambda i0, i1: _halve(reader.read_index(i0, i1))) if downsample else reader.read_index
+    meta = {"dataset": "gen4", "source": source, "events_file": str(path), "window_us": WINDOW_US,
+            "stride_us": WINDOW_US, "downsampled": bool(downsample), "filter_applied": bool(filter_boxes),
+            "keep_classes": None if keep_classes is None else list(keep_classes),
+            "eval_filter": {"skip_ts_us": SKIP_TS_US, "min_box_diag": MIN_BOX_DIAG / scale,
+                            "min_box_side": MIN_BOX_SIDE / scale},
+            "sensor_height": reader.height, "sensor_width": reader.width, "num_events": reader.num_events}
+    return IndexedSequence(name=stem, height=h, width=w, duration_us=duration, labels=boxes, reader=read,
+                           meta=meta, class_names=list(names), path=path, closer=reader.close,
+                           num_events=reader.num_events, index_reader=read_index)
+
+
+def find_sequences(root: Path, **_options) -> list[Path]:
+    """Every ``*.dat``/``*.h5`` events file below `root` with a ``<seq>_bbox.npy`` beside it (``.dat`` preferred
+    when both exist), sorted."""
+    root = Path(root)
+    if not root.exists():
+        raise InputError(f"{root}: not found")
+    if root.is_file():
+        return [root]
+    by_stem: dict[Path, Path] = {}
+    for suffix in ("*.h5", "*.dat"):  # .dat last: it wins when both exist
+        for p in root.rglob(suffix):
+            if p.name.startswith(".tmp") or p.name.endswith("_bbox.npy"):
+                continue
+            stem = _stem(p)
+            if p.with_name(f"{stem}_bbox.npy").is_file():
+                by_stem[p.with_name(stem)] = p
+    return sorted(by_stem.values())
