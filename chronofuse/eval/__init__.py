@@ -1,0 +1,23 @@
+"""Streaming evaluation at availability time (CONTRACTS.md "Streaming evaluation").
+
+    from chronofuse.eval import evaluate_streaming
+    res = evaluate_streaming(predictions, labels, horizon_us=33333)      # fixed horizon Δ (0 = zero delay)
+    res = evaluate_streaming(predictions, labels, protocol="streaming",
+                             runtimes=RuntimeModel("normal", 30000, 5000))  # measured-latency protocol
+    res["sAP"], res["sAP50"], res["sAP75"], res["per_class"]             # percent
+
+Pairing rules: `chronofuse.eval.pairing`; worker schedule: `chronofuse.eval.streaming`; COCO conventions:
+`chronofuse.eval.coco`; motion groups and recovery fraction: `chronofuse.eval.motion`.
+"""
+
+from chronofuse.eval.api import (EvalConfig, apply_filters, coco_datasets_of, evaluate_streaming, format_markdown,
+                                 make_pairs)
+from chronofuse.eval.coco import CocoResult, build_coco_datasets, coco_metrics, run_cocoeval
+from chronofuse.eval.motion import displacements, motion_group_ap, recovery_fraction, split_groups
+from chronofuse.eval.pairing import Pairs, pair_fixed_horizon, pair_streaming
+from chronofuse.eval.streaming import RuntimeModel, simulate_worker
+
+__all__ = ["CocoResult", "EvalConfig", "Pairs", "RuntimeModel", "apply_filters", "build_coco_datasets",
+           "coco_datasets_of", "coco_metrics", "displacements", "evaluate_streaming", "format_markdown", "make_pairs",
+           "motion_group_ap", "pair_fixed_horizon", "pair_streaming", "recovery_fraction", "run_cocoeval",
+           "simulate_worker", "split_groups"]

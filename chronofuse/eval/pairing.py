@@ -1,0 +1,296 @@
+"""Pairing predictions with ground truth in time: the fixed-horizon and the measured-latency (streaming) protocols.
+
+Vocabulary (all times int64 µs):
+
+* a *step* is one prediction time t_k: the observation cutoff of the events the boxes were computed from (the
+  ``t`` field of a prediction row). The step grid of a sequence is `step_times[seq]` when given, else the unique
+  ``t`` of its predictions. Give `step_times` when some steps may output no box: a step without rows is otherwise
+  invisible;
+* an *image* is one (sequence, ground-truth time τ) pair. The ground-truth times of a sequence are the unique ``t``
+  of its labels, united with `label_times[seq]` when given (pass the full label grid so that frames with no object
+  count too: false positives there are then penalised);
+* `tolerance_us` (per sequence, default half the median spacing of its ground-truth times, 0 for a single time)
+  absorbs grids that do not line up exactly.
+
+Fixed horizon Δ: image τ is paired with the step t_k nearest to τ − Δ with ``|t_k − (τ − Δ)| ≤ tolerance`` (ties:
+the earlier step). Its detections are that step's rows. An image with no such step: ``unpaired="miss"`` (default)
+keeps it with no detections (all its ground truth is missed); ``unpaired="drop"`` removes it (only allowed with
+explicit `step_times`, since otherwise a step whose output was empty would be dropped too). Several images may
+share a step (coarse steps, wide tolerance); steps paired with no image are not scored (counted in
+``n_pred_unpaired``).
+
+Streaming (Li et al., "Towards Streaming Perception", mtli/sAP ``det/streaming_eval.py``): a single worker; the
+output of step k is available at ``start_k + runtime_k`` (see `chronofuse.eval.streaming.simulate_worker`); image τ
+is paired with the latest output available at or before τ; before the first output exists, τ has no detections.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from chronofuse.errors import InputError
+from chronofuse.io import BBOX_DTYPE, validate_boxes
+
+#: key of the single sequence when plain arrays (not dicts) are given
+SINGLE = "sequence"
+
+
+def _same_fields(dt: np.dtype) -> bool:
+    """Same field names and field dtypes as BBOX_DTYPE (only the padding / offsets may differ)."""
+    return dt.names == BBOX_DTYPE.names and all(dt[n] == BBOX_DTYPE[n] for n in BBOX_DTYPE.names)
+
+
+def as_sequences(obj: Any, what: str) -> dict[str, np.ndarray]:
+    """{sequence: BBOX_DTYPE array sorted by t} from a dict or a single array (validated; stable-sorted by t)."""
+    if isinstance(obj, np.ndarray):
+        obj = {SINGLE: obj}
+    if not isinstance(obj, Mapping):
+        raise InputError(f"{what}: expected a dict {{sequence: BBOX_DTYPE array}} or one array, "
+                         f"got {type(obj).__name__}")
+    out: dict[str, np.ndarray] = {}
+    for name, arr in obj.items():
+        if isinstance(arr, np.ndarray) and arr.dtype != BBOX_DTYPE and _same_fields(arr.dtype):
+            arr = arr.astype(BBOX_DTYPE)  # e.g. the packed dtype np.concatenate makes of BBOX_DTYPE arrays
+        if not isinstance(arr, np.ndarray) or arr.dtype != BBOX_DTYPE:
+            raise InputError(f"{what}[{name!r}]: expected BBOX_DTYPE, got {getattr(arr, 'dtype', type(arr).__name__)}")
+        if arr.ndim != 1:
+            raise InputError(f"{what}[{name!r}]: expected a 1-D array, got shape {arr.shape}")
+        if arr.size and np.any(np.diff(arr["t"]) < 0):
+            arr = arr[np.argsort(arr["t"], kind="stable")]
+        validate_boxes(arr, what=f"{what}[{name!r}]")
+        if arr.size and not np.all(np.isfinite(arr["class_confidence"])):
+            raise InputError(f"{what}[{name!r}]: non-finite class_confidence")
+        out[str(name)] = arr
+    return out
+
+
+def as_times(obj: Any, names: list[str], what: str) -> dict[str, np.ndarray]:
+    """{sequence: sorted unique int64 times} from a dict / single array / None (missing sequences: empty)."""
+    if obj is None:
+        return {}
+    if isinstance(obj, (np.ndarray, list, tuple)):
+        obj = {SINGLE: obj}
+    if not isinstance(obj, Mapping):
+        raise InputError(f"{what}: expected a dict {{sequence: times}} or one array")
+    out = {}
+    for name, t in obj.items():
+        if str(name) not in names:
+            raise InputError(f"{what}: unknown sequence {name!r}")
+        t = np.asarray(t)
+        if t.ndim != 1 or (t.size and t.dtype.kind not in "iu"):
+            raise InputError(f"{what}[{name!r}]: expected a 1-D integer array of µs")
+        out[str(name)] = np.unique(t.astype(np.int64))
+    return out
+
+
+@dataclass
+class Pairs:
+    """Result of pairing: images, and the ground-truth / detection rows of each image.
+
+    Attributes:
+        sequences: sequence names; images: structured arrays below are aligned per image.
+        img_seq: sequence index of each image; img_time: its ground-truth time τ (µs); img_step: the paired step
+            t_k (µs, −1 if none); img_id: COCO image id (1-based, consecutive).
+        gt: BBOX_DTYPE ground-truth rows, gt_img: image index (0-based) of each.
+        dt: BBOX_DTYPE prediction rows (``t`` = their step t_k), dt_img: image index of each.
+        tolerance_us: tolerance used per sequence.
+        info: protocol-specific counters (in_time, staleness, ...).
+    """
+
+    sequences: list[str]
+    img_seq: np.ndarray
+    img_time: np.ndarray
+    img_step: np.ndarray
+    gt: np.ndarray
+    gt_img: np.ndarray
+    dt: np.ndarray
+    dt_img: np.ndarray
+    tolerance_us: dict[str, int] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def img_id(self) -> np.ndarray:
+        return np.arange(1, self.img_time.size + 1, dtype=np.int64)
+
+
+def _gather(sorted_t: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of `sorted_t` equal to each key: (row indices, index of the key of each row), keys in order."""
+    lo = np.searchsorted(sorted_t, keys, side="left")
+    hi = np.searchsorted(sorted_t, keys, side="right")
+    cnt = hi - lo
+    total = int(cnt.sum())
+    owner = np.repeat(np.arange(keys.size), cnt)
+    first = np.cumsum(cnt) - cnt
+    rows = np.repeat(lo, cnt) + (np.arange(total) - np.repeat(first, cnt))
+    return rows.astype(np.int64), owner.astype(np.int64)
+
+
+def ground_truth_times(labels: np.ndarray, extra: np.ndarray | None) -> np.ndarray:
+    """Sorted unique ground-truth times of one sequence (label rows ∪ `extra`)."""
+    t = np.unique(labels["t"])
+    if extra is not None and extra.size:
+        t = np.union1d(t, extra)
+    return t.astype(np.int64)
+
+
+def default_tolerance(times: np.ndarray) -> int:
+    """Half the median spacing of `times` (µs), 0 for fewer than two times."""
+    if times.size < 2:
+        return 0
+    return int(np.median(np.diff(times)) // 2)
+
+
+def nearest_step(steps: np.ndarray, target: np.ndarray, tol: int) -> np.ndarray:
+    """Index of the step nearest to each target within `tol` (ties: earlier step), −1 if none."""
+    out = np.full(target.size, -1, dtype=np.int64)
+    if steps.size == 0 or target.size == 0:
+        return out
+    i = np.searchsorted(steps, target, side="left")
+    left = np.clip(i - 1, 0, steps.size - 1)
+    right = np.clip(i, 0, steps.size - 1)
+    dl = np.where(i > 0, target - steps[left], np.iinfo(np.int64).max)
+    dr = np.where(i < steps.size, steps[right] - target, np.iinfo(np.int64).max)
+    pick = np.where(dr < dl, right, left)
+    d = np.minimum(dl, dr)
+    ok = d <= tol
+    out[ok] = pick[ok]
+    return out
+
+
+def _assemble(names: list[str], preds: dict[str, np.ndarray], labels: dict[str, np.ndarray],
+              per_seq: list[tuple[np.ndarray, np.ndarray]], tol: dict[str, int], info: dict[str, Any]) -> Pairs:
+    """Concatenate per-sequence (gt times, paired step or −1) into a `Pairs`."""
+    img_seq, img_time, img_step, gts, gt_img, dts, dt_img = [], [], [], [], [], [], []
+    n_img = 0
+    n_unpaired_pred = 0
+    for s, name in enumerate(names):
+        taus, step = per_seq[s]
+        lab = labels.get(name)
+        pr = preds.get(name)
+        img_seq.append(np.full(taus.size, s, dtype=np.int64))
+        img_time.append(taus)
+        img_step.append(step)
+        if lab is not None and lab.size:
+            rows, owner = _gather(lab["t"], taus)
+            gts.append(lab[rows])
+            gt_img.append(owner + n_img)
+        if pr is not None and pr.size:
+            has = np.flatnonzero(step >= 0)
+            rows, owner = _gather(pr["t"], step[has])
+            dts.append(pr[rows])
+            dt_img.append(has[owner] + n_img)
+            used = np.isin(pr["t"], step[has])
+            n_unpaired_pred += int((~used).sum())
+        n_img += taus.size
+    cat = (lambda xs, dt: np.concatenate(xs, dtype=dt) if xs else np.zeros(0, dtype=dt))
+    info = dict(info)
+    info["n_pred_unpaired"] = n_unpaired_pred
+    return Pairs(sequences=names, img_seq=cat(img_seq, np.int64), img_time=cat(img_time, np.int64),
+                 img_step=cat(img_step, np.int64), gt=cat(gts, BBOX_DTYPE), gt_img=cat(gt_img, np.int64),
+                 dt=cat(dts, BBOX_DTYPE), dt_img=cat(dt_img, np.int64), tolerance_us=tol, info=info)
+
+
+def _names(preds: dict[str, np.ndarray], labels: dict[str, np.ndarray]) -> list[str]:
+    unknown = sorted(set(preds) - set(labels))
+    if unknown:
+        raise InputError(f"predictions for sequence {unknown[0]!r} which has no labels "
+                         f"(known: {', '.join(sorted(labels)[:5])}{', ...' if len(labels) > 5 else ''})")
+    return sorted(labels)
+
+
+def pair_fixed_horizon(predictions: Any, labels: Any, horizon_us: int, *, tolerance_us: int | None = None,
+                       label_times: Any = None, step_times: Any = None, unpaired: str = "miss") -> Pairs:
+    """Fixed-horizon pairing: image τ gets the step nearest to τ − Δ (module docstring). Δ = 0: zero delay."""
+    horizon_us = int(horizon_us)
+    if horizon_us < 0:
+        raise InputError(f"horizon must be >= 0 µs, got {horizon_us}")
+    if unpaired not in ("miss", "drop"):
+        raise InputError(f"unpaired must be 'miss' or 'drop', got {unpaired!r}")
+    preds = as_sequences(predictions, "predictions")
+    labs = as_sequences(labels, "labels")
+    names = _names(preds, labs)
+    ltimes = as_times(label_times, names, "label_times")
+    stimes = as_times(step_times, names, "step_times")
+    if unpaired == "drop" and not stimes:
+        raise InputError("unpaired='drop' needs explicit step_times (a step without boxes is otherwise invisible)")
+    if tolerance_us is not None and int(tolerance_us) < 0:
+        raise InputError(f"tolerance must be >= 0 µs, got {tolerance_us}")
+    per_seq, tol = [], {}
+    n_dropped = 0
+    for name in names:
+        taus = ground_truth_times(labs[name], ltimes.get(name))
+        tol[name] = default_tolerance(taus) if tolerance_us is None else int(tolerance_us)
+        pr = preds.get(name)
+        steps = stimes.get(name, np.unique(pr["t"]) if pr is not None else np.zeros(0, np.int64))
+        k = nearest_step(steps, taus - horizon_us, tol[name])
+        step = np.where(k >= 0, steps[np.maximum(k, 0)] if steps.size else -1, -1).astype(np.int64)
+        if unpaired == "drop":
+            keep = step >= 0
+            n_dropped += int((~keep).sum())
+            taus, step = taus[keep], step[keep]
+        per_seq.append((taus, step))
+    info = {"protocol": "fixed", "horizon_us": horizon_us, "n_images_dropped_unpaired": n_dropped}
+    return _assemble(names, preds, labs, per_seq, tol, info)
+
+
+def pair_streaming(predictions: Any, labels: Any, *, runtimes: Any, label_times: Any = None,
+                   step_times: Any = None, seed: int = 0) -> Pairs:
+    """Streaming pairing (module docstring): image τ gets the latest output available at or before τ.
+
+    `runtimes`: a `RuntimeModel` (drawn in simulated time, seeded per sequence), or {sequence: per-step runtimes
+    in µs aligned with that sequence's step grid} (measured), or a single array for a single sequence.
+    ``info`` gets ``in_time`` (fraction of paired images whose output came from the latest step t_k ≤ τ),
+    ``mean_staleness_us`` (mean τ − t_k over paired images), ``n_missed_images`` (no output yet), and worker counts.
+    """
+    from chronofuse.eval.streaming import RuntimeModel, simulate_worker, sequence_rng
+
+    preds = as_sequences(predictions, "predictions")
+    labs = as_sequences(labels, "labels")
+    names = _names(preds, labs)
+    ltimes = as_times(label_times, names, "label_times")
+    stimes = as_times(step_times, names, "step_times")
+    if isinstance(runtimes, np.ndarray):
+        runtimes = {SINGLE: runtimes}
+    if not isinstance(runtimes, (RuntimeModel, Mapping)):
+        raise InputError("runtimes: expected a RuntimeModel or a dict {sequence: per-step runtimes in µs}")
+    per_seq, tol = [], {}
+    n_paired = n_in_time = n_missed = n_processed = n_steps = 0
+    stale_sum = 0
+    for name in names:
+        taus = ground_truth_times(labs[name], ltimes.get(name))
+        tol[name] = 0
+        pr = preds.get(name)
+        steps = stimes.get(name, np.unique(pr["t"]) if pr is not None else np.zeros(0, np.int64))
+        if isinstance(runtimes, RuntimeModel):
+            rt = runtimes.draw(sequence_rng(seed, name), steps.size)
+        else:
+            if name not in runtimes:
+                if steps.size:
+                    raise InputError(f"runtimes: no runtimes for sequence {name!r}")
+                rt = np.zeros(0, np.int64)
+            else:
+                rt = np.asarray(runtimes[name])
+                if rt.shape != steps.shape:
+                    raise InputError(f"runtimes[{name!r}]: {rt.size} runtimes for {steps.size} steps")
+            rt = rt.astype(np.int64)
+        proc, avail = simulate_worker(steps, rt, ordered_draws=isinstance(runtimes, RuntimeModel))
+        n_processed += proc.size
+        n_steps += steps.size
+        m = np.searchsorted(avail, taus, side="right") - 1
+        ok = m >= 0
+        step = np.full(taus.size, -1, dtype=np.int64)
+        step[ok] = steps[proc[m[ok]]]
+        latest = np.searchsorted(steps, taus, side="right") - 1
+        n_paired += int(ok.sum())
+        n_missed += int((~ok).sum())
+        n_in_time += int((proc[m[ok]] == latest[ok]).sum())
+        stale_sum += int((taus[ok] - step[ok]).sum())
+        per_seq.append((taus, step))
+    info = {"protocol": "streaming", "n_paired_images": n_paired, "n_missed_images": n_missed,
+            "in_time": (n_in_time / n_paired) if n_paired else 0.0,
+            "mean_staleness_us": (stale_sum / n_paired) if n_paired else float("nan"),
+            "n_steps": n_steps, "n_processed_steps": n_processed, "n_skipped_steps": n_steps - n_processed}
+    return _assemble(names, preds, labs, per_seq, tol, info)
