@@ -1,0 +1,378 @@
+"""Procedural MJCF assets: quadrotors, birds, insects, scenery, light presets (nothing is downloaded).
+
+Every object is one body ``obj<i>`` with a free joint (pose set kinematically through ``qpos``; no dynamics).
+Body frame: x forward, y left, z up; metres. Naming conventions used by `simbench.render`:
+
+* geoms of object i are named ``obj<i>_*``; those named ``obj<i>_flk*`` are *flicker geoms* (propeller discs,
+  insect wing discs) whose alpha is modulated with the propeller / wing-beat phase instead of rendering blades;
+* bird wings are child bodies with hinge joints ``obj<i>_wingL`` / ``obj<i>_wingR`` (positive angle = up);
+* scenery geoms are in geom group 3 (objects in group 0), so a render can hide them.
+
+Propellers: a real prop spins at 100-400 rev/s; rendering blades would need >10 kHz frames. We render each prop as
+a thin semi-transparent disc (the motion-blurred blade disc a camera sees) whose opacity flickers with the
+propeller phase at an *apparent* rate ``flicker_hz`` (10-25 Hz, the aliased blade-pass beat), times the speed
+multiplier k. Insect wings are treated the same way (wing-beat 100-250 Hz rendered as a flickering disc at
+15-40 Hz). The sampler bounds the flicker phase step per render (see `simbench.motion`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from simbench.scenes import ARCHETYPES, BackgroundConfig
+
+STATIC_GROUP = 3
+
+#: drone archetypes: nominal span incl. props (m), motor radius fraction R/span, prop radius fraction, body half
+#: sizes as fractions of span, landing gear kind
+DRONES: dict[str, dict] = {
+    "whoop": dict(span=(0.08, 0.10), R=0.31, rp=0.19, body=(0.18, 0.13, 0.09), gear="none", arm_w=0.05),
+    "tello": dict(span=(0.18, 0.22), R=0.31, rp=0.19, body=(0.23, 0.17, 0.10), gear="feet", arm_w=0.04),
+    "camera": dict(span=(0.32, 0.38), R=0.31, rp=0.18, body=(0.20, 0.13, 0.085), gear="skids", arm_w=0.03),
+}
+#: bird archetypes: body length (m), flap frequency (Hz), glide fraction, palette
+BIRDS: dict[str, dict] = {
+    "songbird": dict(length=(0.10, 0.18), flap_hz=(9.0, 12.0), glide=0.15, colors=[(.45, .33, .2), (.3, .3, .3)]),
+    "pigeon": dict(length=(0.28, 0.36), flap_hz=(5.0, 7.5), glide=0.25, colors=[(.5, .52, .58), (.35, .36, .4)]),
+    "corvid": dict(length=(0.40, 0.50), flap_hz=(3.0, 5.0), glide=0.3, colors=[(.06, .06, .07), (.15, .15, .17)]),
+    "gull": dict(length=(0.45, 0.60), flap_hz=(2.0, 3.5), glide=0.55, colors=[(.92, .92, .9), (.6, .62, .66)]),
+}
+#: insect archetypes: body length (m), apparent wing flicker (Hz), real wing-beat (Hz, metadata only)
+INSECTS: dict[str, dict] = {
+    "fly": dict(length=(0.010, 0.014), flicker_hz=(25.0, 40.0), beat_hz=(150, 250), color=(.12, .12, .1)),
+    "bee": dict(length=(0.012, 0.020), flicker_hz=(20.0, 35.0), beat_hz=(180, 230), color=(.55, .42, .1)),
+    "moth": dict(length=(0.020, 0.030), flicker_hz=(12.0, 25.0), beat_hz=(25, 60), color=(.5, .45, .38)),
+}
+DRONE_COLORS = [(.92, .92, .92), (.08, .08, .09), (.55, .56, .58), (.75, .1, .1), (.1, .25, .7), (.9, .55, .1),
+                (.2, .5, .25)]
+
+LIGHT_PRESETS: dict[str, dict] = {
+    "day": dict(sky_top=(.28, .5, .88), sky_bottom=(.78, .86, 1.0), diffuse=(.85, .83, .78), ambient=(.38, .38, .4),
+                dir=(-0.4, 0.3, -1.0), head=(.15, .15, .15), cloud=(.97, .97, .98)),
+    "overcast": dict(sky_top=(.58, .61, .66), sky_bottom=(.78, .8, .83), diffuse=(.35, .35, .36),
+                     ambient=(.42, .42, .44), dir=(0, 0, -1.0), head=(.1, .1, .1), cloud=(.72, .73, .76)),
+    "dusk": dict(sky_top=(.12, .14, .32), sky_bottom=(.85, .45, .25), diffuse=(.32, .22, .16),
+                 ambient=(.12, .1, .12), dir=(-1.0, 0.2, -0.25), head=(.05, .05, .05), cloud=(.55, .38, .35)),
+}
+
+
+@dataclass
+class ObjectSpec:
+    """Sampled appearance/kinematic parameters of one object (JSON-serialisable through `to_meta`).
+
+    Attributes:
+        track_id: unique id (1-based) within the sequence.
+        cls: "drone" | "bird" | "insect"; archetype: see `simbench.scenes.ARCHETYPES`.
+        size_m: characteristic size (drones: span incl. props; birds, insects: body length).
+        radius_m: bounding-sphere radius about the body origin (m), incl. wings/props.
+        flap_hz: bird flap frequency (Hz, 0 otherwise); flicker_hz: apparent prop / wing flicker rate (Hz).
+        glide: bird glide fraction; colors: main RGB colours used.
+    """
+
+    track_id: int
+    cls: str
+    archetype: str
+    size_m: float
+    radius_m: float
+    flap_hz: float = 0.0
+    flicker_hz: float = 0.0
+    glide: float = 0.0
+    colors: list[tuple[float, float, float]] = field(default_factory=list)
+    extra: dict = field(default_factory=dict)
+
+    def to_meta(self) -> dict:
+        return {"track_id": self.track_id, "class_name": self.cls, "archetype": self.archetype,
+                "size_m": round(self.size_m, 5), "radius_m": round(self.radius_m, 5), "flap_hz": self.flap_hz,
+                "flicker_hz": self.flicker_hz, "glide_fraction": self.glide,
+                "colors": [list(map(float, c)) for c in self.colors], **self.extra}
+
+
+def sample_object(track_id: int, cls: str, archetypes: tuple[str, ...], rng: np.random.Generator) -> ObjectSpec:
+    """Draw an object's archetype, size, colours and rates."""
+    arch = str(rng.choice(list(archetypes or ARCHETYPES[cls])))
+    if cls == "drone":
+        p = DRONES[arch]
+        span = float(rng.uniform(*p["span"]))
+        body_c, arm_c = [DRONE_COLORS[i] for i in rng.choice(len(DRONE_COLORS), 2, replace=False)]
+        return ObjectSpec(track_id, cls, arch, span, 0.5 * span * 1.05, flicker_hz=float(rng.uniform(10, 25)),
+                          colors=[body_c, arm_c], extra={"n_props": 4, "prop_radius_m": round(span * p["rp"], 5)})
+    if cls == "bird":
+        p = BIRDS[arch]
+        length = float(rng.uniform(*p["length"]))
+        base = np.array(p["colors"][int(rng.integers(len(p["colors"])))])
+        c = tuple(np.clip(base * rng.uniform(0.85, 1.15, 3), 0, 1))
+        return ObjectSpec(track_id, cls, arch, length, 0.95 * length, flap_hz=float(rng.uniform(*p["flap_hz"])),
+                          glide=float(p["glide"]), colors=[c], extra={"wingspan_m": round(1.76 * length, 5)})
+    p = INSECTS[arch]
+    length = float(rng.uniform(*p["length"]))
+    c = tuple(np.clip(np.array(p["color"]) * rng.uniform(0.8, 1.2, 3), 0, 1))
+    return ObjectSpec(track_id, cls, arch, length, 0.6 * length, flicker_hz=float(rng.uniform(*p["flicker_hz"])),
+                      colors=[c], extra={"real_wingbeat_hz": float(rng.uniform(*p["beat_hz"]))})
+
+
+def _rgba(c, a: float = 1.0) -> str:
+    return f"{c[0]:.3f} {c[1]:.3f} {c[2]:.3f} {a:.3f}"
+
+
+def _f(*v: float) -> str:
+    return " ".join(f"{x:.5f}" for x in v)
+
+
+def drone_mjcf(i: int, spec: ObjectSpec) -> str:
+    """MJCF body of a quadrotor: body, 4 arms, motors, prop discs (flicker geoms), landing gear, camera/LEDs."""
+    p = DRONES[spec.archetype]
+    s = spec.size_m
+    R, rp = p["R"] * s, p["rp"] * s
+    bx, by, bz = (f * s for f in p["body"])
+    body_c, arm_c = spec.colors
+    n = f"obj{i}"
+    g = [f'<geom name="{n}_body" type="box" size="{_f(bx, by, bz)}" rgba="{_rgba(body_c)}"/>',
+         f'<geom name="{n}_top" type="ellipsoid" size="{_f(0.7 * bx, 0.7 * by, 0.5 * bz)}" pos="{_f(0, 0, bz)}" '
+         f'rgba="{_rgba(np.array(body_c) * 0.8)}"/>']
+    aw = p["arm_w"] * s
+    for k, ang in enumerate((45, 135, 225, 315)):
+        a = np.deg2rad(ang)
+        mx, my = R * np.cos(a), R * np.sin(a)
+        g.append(f'<geom name="{n}_arm{k}" type="box" size="{_f(R / 2, aw / 2, aw / 3)}" '
+                 f'pos="{_f(mx / 2, my / 2, 0)}" euler="0 0 {ang}" rgba="{_rgba(arm_c)}"/>')
+        g.append(f'<geom name="{n}_motor{k}" type="cylinder" size="{_f(0.09 * rp, 0.08 * rp)}" '
+                 f'pos="{_f(mx, my, 0.05 * rp)}" rgba="0.15 0.15 0.16 1"/>')
+        g.append(f'<geom name="{n}_flk{k}" type="cylinder" size="{_f(rp, 0.002 * s)}" '
+                 f'pos="{_f(mx, my, 0.16 * rp)}" rgba="0.1 0.1 0.11 0.35"/>')
+    led = (0.9, 0.1, 0.1) if spec.track_id % 2 else (0.1, 0.9, 0.2)
+    g.append(f'<geom name="{n}_led" type="sphere" size="{_f(0.012 * s)}" pos="{_f(bx, 0, 0)}" '
+             f'rgba="{_rgba(led)}"/>')
+    if p["gear"] == "feet":
+        for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+            g.append(f'<geom name="{n}_foot{k}" type="sphere" size="{_f(0.02 * s)}" '
+                     f'pos="{_f(0.7 * bx * sx, 0.7 * by * sy, -bz - 0.01 * s)}" rgba="0.2 0.2 0.2 1"/>')
+    elif p["gear"] == "skids":
+        for k, sy in enumerate((1, -1)):
+            y = 1.1 * by * sy
+            g.append(f'<geom name="{n}_skid{k}" type="capsule" fromto="{_f(-1.2 * bx, y, -bz - 0.09 * s, 1.2 * bx, y, -bz - 0.09 * s)}" '
+                     f'size="{_f(0.008 * s)}" rgba="{_rgba(arm_c)}"/>')
+            for j, sx in enumerate((0.6, -0.6)):
+                g.append(f'<geom name="{n}_leg{k}{j}" type="capsule" fromto="{_f(sx * bx, 0.6 * by * sy, -bz, sx * bx, y, -bz - 0.09 * s)}" '
+                         f'size="{_f(0.006 * s)}" rgba="{_rgba(arm_c)}"/>')
+        g.append(f'<geom name="{n}_gimbal" type="sphere" size="{_f(0.05 * s)}" pos="{_f(1.05 * bx, 0, -bz)}" '
+                 f'rgba="0.1 0.1 0.1 1"/>')
+    else:  # whoop: battery under the frame
+        g.append(f'<geom name="{n}_battery" type="box" size="{_f(0.9 * bx, 0.5 * by, 0.5 * bz)}" '
+                 f'pos="{_f(0, 0, -1.4 * bz)}" rgba="0.85 0.7 0.1 1"/>')
+    return f'<body name="{n}"><freejoint name="{n}_free"/>' + "".join(g) + "</body>"
+
+
+def bird_mjcf(i: int, spec: ObjectSpec) -> str:
+    """MJCF body of a bird: body, head, beak, tail, two hinged wings (joints ``obj<i>_wingL/R``)."""
+    L = spec.size_m
+    c = spec.colors[0]
+    dark = np.array(c) * 0.7
+    n = f"obj{i}"
+    g = [f'<geom name="{n}_body" type="ellipsoid" size="{_f(0.3 * L, 0.11 * L, 0.1 * L)}" rgba="{_rgba(c)}"/>',
+         f'<geom name="{n}_head" type="sphere" size="{_f(0.085 * L)}" pos="{_f(0.32 * L, 0, 0.05 * L)}" '
+         f'rgba="{_rgba(dark)}"/>',
+         f'<geom name="{n}_beak" type="ellipsoid" size="{_f(0.06 * L, 0.018 * L, 0.015 * L)}" '
+         f'pos="{_f(0.43 * L, 0, 0.04 * L)}" rgba="0.8 0.6 0.2 1"/>',
+         f'<geom name="{n}_tail" type="box" size="{_f(0.12 * L, 0.07 * L, 0.006 * L)}" '
+         f'pos="{_f(-0.38 * L, 0, 0.01 * L)}" rgba="{_rgba(dark)}"/>']
+    wings = []
+    for side, sy in (("L", 1), ("R", -1)):
+        wings.append(
+            f'<body name="{n}_wbody{side}" pos="{_f(0.03 * L, sy * 0.08 * L, 0.04 * L)}">'
+            f'<joint name="{n}_wing{side}" type="hinge" axis="{sy} 0 0" range="-80 80"/>'
+            f'<geom name="{n}_wing{side}" type="ellipsoid" size="{_f(0.13 * L, 0.40 * L, 0.012 * L)}" '
+            f'pos="{_f(-0.02 * L, sy * 0.40 * L, 0)}" rgba="{_rgba(c)}"/></body>')
+    return f'<body name="{n}"><freejoint name="{n}_free"/>' + "".join(g) + "".join(wings) + "</body>"
+
+
+def insect_mjcf(i: int, spec: ObjectSpec) -> str:
+    """MJCF body of an insect: thorax/abdomen, head and two flickering wing discs."""
+    L = spec.size_m
+    c = spec.colors[0]
+    n = f"obj{i}"
+    wing_scale = 1.5 if spec.archetype == "moth" else 1.0
+    g = [f'<geom name="{n}_body" type="ellipsoid" size="{_f(0.5 * L, 0.14 * L, 0.13 * L)}" rgba="{_rgba(c)}"/>',
+         f'<geom name="{n}_head" type="sphere" size="{_f(0.12 * L)}" pos="{_f(0.5 * L, 0, 0.02 * L)}" '
+         f'rgba="{_rgba(np.array(c) * 0.6)}"/>']
+    for k, sy in enumerate((1, -1)):
+        g.append(f'<geom name="{n}_flk{k}" type="ellipsoid" '
+                 f'size="{_f(0.25 * L * wing_scale, 0.32 * L * wing_scale, 0.004 * L)}" '
+                 f'pos="{_f(0.05 * L, sy * 0.36 * L * wing_scale, 0.12 * L)}" rgba="0.85 0.85 0.9 0.35"/>')
+    return f'<body name="{n}"><freejoint name="{n}_free"/>' + "".join(g) + "</body>"
+
+
+def object_mjcf(i: int, spec: ObjectSpec) -> str:
+    """Dispatch on the object's class."""
+    return {"drone": drone_mjcf, "bird": bird_mjcf, "insect": insect_mjcf}[spec.cls](i, spec)
+
+
+# -------------------------------------------------------------------------------------------------------- scenery
+
+def _noise_texture(rng: np.random.Generator, size: int, base: tuple, var: float, octaves: int = 5) -> bytes:
+    """PNG bytes of a fractal value-noise texture around colour `base` (deterministic from `rng`)."""
+    img = np.zeros((size, size), np.float32)
+    amp, tot = 1.0, 0.0
+    for o in range(octaves):
+        n = 4 * 2 ** o
+        grid = rng.standard_normal((n, n)).astype(np.float32)
+        grid = np.pad(grid, ((0, 1), (0, 1)), mode="wrap")
+        img += amp * cv2.resize(grid, (size, size), interpolation=cv2.INTER_CUBIC)
+        tot += amp
+        amp *= 0.55
+    img /= tot
+    col = np.clip(np.array(base, np.float32)[None, None, :] * (1 + var * img[..., None]), 0, 1)
+    ok, buf = cv2.imencode(".png", (col[..., ::-1] * 255).astype(np.uint8))
+    assert ok
+    return buf.tobytes()
+
+
+def _window_texture(rng: np.random.Generator) -> bytes:
+    """PNG bytes of a facade with a grid of windows."""
+    h = w = 128
+    wall = np.array(rng.uniform(0.4, 0.8, 3), np.float32)
+    img = np.ones((h, w, 3), np.float32) * wall
+    for yy in range(8, h, 32):
+        for xx in range(8, w, 32):
+            img[yy:yy + 16, xx:xx + 16] = rng.uniform(0.1, 0.35)
+    ok, buf = cv2.imencode(".png", (img[..., ::-1] * 255).astype(np.uint8))
+    assert ok
+    return buf.tobytes()
+
+
+@dataclass
+class Scenery:
+    """MJCF fragments and in-memory asset files of the static scene."""
+
+    assets_xml: str
+    world_xml: str
+    files: dict[str, bytes]
+    counts: dict[str, int]
+    light: str
+
+
+def _count(r: tuple[int, int], rng: np.random.Generator) -> int:
+    return int(rng.integers(r[0], r[1] + 1))
+
+
+def build_scenery(cfg: BackgroundConfig, light: str, rng: np.random.Generator, view_yaw_deg: float = 0.0,
+                  platform_range_m: float = 0.0) -> Scenery:
+    """Sky gradient + cloud billboards, textured ground, bushes, trees, buildings and foreground occluders.
+
+    The camera sits near the origin looking along +x (±`view_yaw_deg` of pan); scenery is scattered over the
+    forward half-space so that it shows in view. `platform_range_m` widens the scatter for a moving platform.
+    """
+    L = LIGHT_PRESETS[light]
+    files: dict[str, bytes] = {}
+    assets = [f'<texture name="sky" type="skybox" builtin="gradient" rgb1="{_f(*L["sky_top"])}" '
+              f'rgb2="{_f(*L["sky_bottom"])}" width="256" height="1536"/>']
+    world = [f'<light name="sun" directional="true" castshadow="false" pos="0 0 50" dir="{_f(*L["dir"])}" '
+             f'diffuse="{_f(*L["diffuse"])}" ambient="{_f(*L["ambient"])}" specular="0.1 0.1 0.1"/>']
+    if cfg.ground != "none":
+        base = (0.28, 0.42, 0.16) if cfg.ground == "grass" else (0.45, 0.36, 0.26)
+        files["ground.png"] = _noise_texture(rng, 256, base, 0.45)
+        assets.append('<texture name="ground" type="2d" file="ground.png"/>')
+        assets.append('<material name="ground" texture="ground" texrepeat="60 60" specular="0" shininess="0" '
+                      'reflectance="0"/>')
+        world.append(f'<geom name="ground" type="plane" size="400 400 1" material="ground" group="{STATIC_GROUP}"/>')
+    files["bark.png"] = _noise_texture(rng, 64, (0.35, 0.25, 0.17), 0.5, 4)
+    files["leaves.png"] = _noise_texture(rng, 128, (0.2, 0.4, 0.15), 0.6, 5)
+    assets.append('<texture name="bark" type="2d" file="bark.png"/>')
+    assets.append('<material name="bark" texture="bark" texrepeat="2 4" specular="0" reflectance="0"/>')
+    assets.append('<texture name="leaves" type="2d" file="leaves.png"/>')
+    assets.append('<material name="leaves" texture="leaves" texrepeat="3 3" specular="0" reflectance="0"/>')
+    counts = {}
+    spread = np.deg2rad(60 + view_yaw_deg)
+
+    def place(rmin: float, rmax: float) -> tuple[float, float]:
+        r = rng.uniform(rmin, rmax)
+        a = rng.uniform(-spread, spread)
+        return r * np.cos(a), r * np.sin(a) + rng.uniform(-platform_range_m, platform_range_m)
+
+    n = _count(cfg.clouds, rng)
+    counts["clouds"] = n
+    for k in range(n):
+        r, a = rng.uniform(180, 420), rng.uniform(-spread * 1.2, spread * 1.2)
+        el = np.deg2rad(rng.uniform(4, 35))
+        x, y, z = r * np.cos(a) * np.cos(el), r * np.sin(a) * np.cos(el), r * np.sin(el)
+        sz = rng.uniform(15, 55)
+        c = np.clip(np.array(L["cloud"]) * rng.uniform(0.9, 1.05), 0, 1)
+        world.append(f'<geom name="cloud{k}" type="ellipsoid" size="{_f(sz * 0.5, sz, sz * 0.22)}" '
+                     f'pos="{_f(x, y, z)}" euler="0 0 {np.rad2deg(a):.2f}" rgba="{_rgba(c, 0.85)}" '
+                     f'group="{STATIC_GROUP}"/>')
+    n = _count(cfg.vegetation, rng)
+    counts["vegetation"] = n
+    for k in range(n):
+        x, y = place(7, 60)
+        sz = rng.uniform(0.3, 1.2)
+        shade = rng.uniform(0.7, 1.3)
+        world.append(f'<geom name="bush{k}" type="ellipsoid" size="{_f(sz, sz * rng.uniform(0.7, 1.3), sz * 0.7)}" '
+                     f'pos="{_f(x, y, sz * 0.4)}" material="leaves" rgba="{_rgba((shade, shade, shade))}" '
+                     f'group="{STATIC_GROUP}"/>')
+    n = _count(cfg.trees, rng)
+    counts["trees"] = n
+    for k in range(n):
+        x, y = place(12, 80)
+        h = rng.uniform(4, 12)
+        world.append(f'<geom name="trunk{k}" type="cylinder" size="{_f(0.04 * h, h * 0.35)}" pos="{_f(x, y, h * 0.35)}" '
+                     f'material="bark" group="{STATIC_GROUP}"/>')
+        for j in range(int(rng.integers(1, 4))):
+            cr = h * rng.uniform(0.2, 0.32)
+            world.append(f'<geom name="crown{k}_{j}" type="ellipsoid" size="{_f(cr, cr, cr * 1.2)}" '
+                         f'pos="{_f(x + rng.uniform(-.3, .3) * cr, y + rng.uniform(-.3, .3) * cr, h * (0.7 + 0.12 * j))}" '
+                         f'material="leaves" group="{STATIC_GROUP}"/>')
+    n = _count(cfg.buildings, rng)
+    counts["buildings"] = n
+    for k in range(n):
+        x, y = place(35, 110)
+        files[f"facade{k}.png"] = _window_texture(rng)
+        assets.append(f'<texture name="facade{k}" type="2d" file="facade{k}.png"/>')
+        bw, bd, bh = rng.uniform(4, 12), rng.uniform(4, 12), rng.uniform(6, 25)
+        assets.append(f'<material name="facade{k}" texture="facade{k}" texrepeat="{bw / 4:.2f} {bh / 4:.2f}" '
+                      f'specular="0" reflectance="0"/>')
+        world.append(f'<geom name="building{k}" type="box" size="{_f(bd / 2, bw / 2, bh / 2)}" '
+                     f'pos="{_f(x, y, bh / 2)}" euler="0 0 {rng.uniform(-30, 30):.1f}" material="facade{k}" '
+                     f'group="{STATIC_GROUP}"/>')
+    n = _count(cfg.occluders, rng)
+    counts["occluders"] = n
+    for k in range(n):
+        x, y = rng.uniform(3, 7), rng.uniform(-0.5, 0.5) * np.tan(np.deg2rad(35)) * 5
+        if rng.random() < 0.5:  # pole
+            world.append(f'<geom name="occluder{k}" type="cylinder" size="{_f(rng.uniform(0.05, 0.12), 3)}" '
+                         f'pos="{_f(x, y, 3)}" material="bark" group="{STATIC_GROUP}"/>')
+        else:  # leafy branch
+            sz = rng.uniform(0.3, 0.6)
+            world.append(f'<geom name="occluder{k}" type="ellipsoid" size="{_f(sz * 0.5, sz, sz * 0.6)}" '
+                         f'pos="{_f(x, y, rng.uniform(1.5, 2.5))}" material="leaves" group="{STATIC_GROUP}"/>')
+    return Scenery("".join(assets), "".join(world), files, counts, light)
+
+
+def scene_mjcf(scenery: Scenery, objects: list[ObjectSpec], fovy_deg: float) -> str:
+    """Full MJCF: options (no contacts, no gravity), visual settings (no MSAA/shadows), scenery, camera rig, objects.
+
+    The camera ``cam`` sits on the free body ``rig`` (rig frame: x forward, y left, z up; camera looks along +x).
+    """
+    L = LIGHT_PRESETS[scenery.light]
+    objs = "".join(object_mjcf(i, s) for i, s in enumerate(objects))
+    return f"""<mujoco model="simbench">
+<compiler angle="degree"/>
+<option timestep="0.001" gravity="0 0 0"><flag contact="disable" gravity="disable"/></option>
+<statistic extent="10" center="0 0 1"/>
+<visual>
+  <global offwidth="1280" offheight="720" fovy="{fovy_deg:.4f}"/>
+  <quality offsamples="0" shadowsize="0" numslices="28" numstacks="16"/>
+  <map znear="0.002" zfar="80" haze="0.2"/>
+  <headlight ambient="{_f(*L['head'])}" diffuse="{_f(*L['head'])}" specular="0 0 0"/>
+  <rgba haze="{_f(*L['sky_bottom'])} 1"/>
+</visual>
+<asset>{scenery.assets_xml}</asset>
+<worldbody>
+{scenery.world_xml}
+<body name="rig"><freejoint name="rig_free"/><inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+  <camera name="cam" pos="0 0 0" xyaxes="0 -1 0 0 0 1" fovy="{fovy_deg:.4f}"/>
+</body>
+{objs}
+</worldbody>
+</mujoco>"""

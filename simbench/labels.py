@@ -1,0 +1,128 @@
+"""Ground truth: tight boxes from the segmentation render, amodal boxes from projected geometry, visibility.
+
+Per object and label time:
+
+* **tight box**: the bounding box of the object's pixels in the segmentation render of the full scene (geom id ->
+  object), in pixel-edge coordinates: pixels x0..x1 give x = x0, w = x1 + 1 - x0 (always inside the image);
+* **amodal box**: min/max of the projection of surface points of all of the object's geoms (boxes: corners, which
+  are exact; spheres/ellipsoids/capsules/cylinders: dense surface samples), unclipped;
+* **visible fraction**: visible pixels / pixels the object covers when rendered without scenery (and, where amodal
+  boxes of objects overlap, without the other objects): occlusion only, not border truncation;
+* **truncation**: fraction of the amodal box area outside the image.
+
+A box is kept iff it has visible pixels, its tight box has w and h >= `LabelRules.min_side_px`, visible fraction
+>= `min_visible_fraction` and truncation <= `max_truncation` (`simbench.scenes.LabelRules`).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from chronofuse.io import BBOX_DTYPE
+from simbench.scenes import LabelRules
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    th = np.pi * (1 + 5**0.5) * i
+    return np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)], axis=-1)
+
+
+_SPHERE = _fibonacci_sphere(600)
+_CIRCLE = np.stack([np.cos(np.linspace(0, 2 * np.pi, 96, endpoint=False)),
+                    np.sin(np.linspace(0, 2 * np.pi, 96, endpoint=False))], axis=-1)
+
+
+def geom_surface_points(gtype: int, size: np.ndarray) -> np.ndarray:
+    """Surface sample points (N, 3) in the geom's local frame whose projection bounds its silhouette."""
+    s = np.asarray(size, np.float64)
+    if gtype == mujoco.mjtGeom.mjGEOM_BOX:
+        c = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
+        return c * s
+    if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return _SPHERE * s[0]
+    if gtype == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        return _SPHERE * s
+    if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        half = _SPHERE * s[0]
+        return np.concatenate([half + [0, 0, s[1]], half - [0, 0, s[1]]])
+    if gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        ring = np.concatenate([_CIRCLE * s[0], np.zeros((len(_CIRCLE), 1))], axis=1)
+        return np.concatenate([ring + [0, 0, s[1]], ring - [0, 0, s[1]]])
+    raise ValueError(f"unsupported geom type {gtype} for projection")
+
+
+def geom_bbox_corners(gtype: int, size: np.ndarray) -> np.ndarray:
+    """8 corners (local frame) of the geom's bounding box: cheap key points for motion bounds."""
+    s = np.asarray(size, np.float64)
+    if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+        e = np.array([s[0]] * 3)
+    elif gtype in (mujoco.mjtGeom.mjGEOM_CAPSULE,):
+        e = np.array([s[0], s[0], s[0] + s[1]])
+    elif gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        e = np.array([s[0], s[0], s[1]])
+    else:
+        e = s[:3]
+    c = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
+    return c * e
+
+
+def world_points(data: mujoco.MjData, geom_ids: np.ndarray, local: list[np.ndarray]) -> np.ndarray:
+    """Transform per-geom local points to world coordinates (concatenated)."""
+    out = []
+    for g, pts in zip(geom_ids, local):
+        R = data.geom_xmat[g].reshape(3, 3)
+        out.append(pts @ R.T + data.geom_xpos[g])
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def tight_boxes(objmap: np.ndarray, n_objects: int) -> tuple[np.ndarray, np.ndarray]:
+    """From a (H, W) object-index map (-1 = none): (n, 4) boxes x, y, w, h (NaN if absent) and (n,) pixel counts."""
+    boxes = np.full((n_objects, 4), np.nan)
+    counts = np.zeros(n_objects, np.int64)
+    flat = objmap.ravel()
+    valid = flat >= 0
+    if not valid.any():
+        return boxes, counts
+    counts = np.bincount(flat[valid], minlength=n_objects)[:n_objects]
+    ys, xs = np.nonzero(objmap >= 0)
+    ids = objmap[ys, xs]
+    for i in np.flatnonzero(counts):
+        m = ids == i
+        x0, x1, y0, y1 = xs[m].min(), xs[m].max(), ys[m].min(), ys[m].max()
+        boxes[i] = (x0, y0, x1 + 1 - x0, y1 + 1 - y0)
+    return boxes, counts
+
+
+def truncation(amodal: np.ndarray, width: int, height: int) -> float:
+    """Fraction of the amodal box (x, y, w, h) outside the image [0, W] x [0, H]."""
+    x, y, w, h = amodal
+    if not np.all(np.isfinite(amodal)) or w <= 0 or h <= 0:
+        return 1.0
+    ix = max(0.0, min(x + w, width) - max(x, 0.0))
+    iy = max(0.0, min(y + h, height) - max(y, 0.0))
+    return float(1.0 - ix * iy / (w * h))
+
+
+def keep_box(tight: np.ndarray, visible_px: int, visible_fraction: float, trunc: float,
+             rules: LabelRules) -> tuple[bool, str]:
+    """Apply the documented drop rules; returns (kept, reason)."""
+    if visible_px <= 0:
+        return False, "not visible"
+    if tight[2] < rules.min_side_px or tight[3] < rules.min_side_px:
+        return False, "too small"
+    if visible_fraction < rules.min_visible_fraction:
+        return False, "occluded"
+    if trunc > rules.max_truncation:
+        return False, "truncated"
+    return True, "kept"
+
+
+def boxes_array(t_us: int, rows: list[tuple[np.ndarray, int, int]]) -> np.ndarray:
+    """`BBOX_DTYPE` array from rows (tight box, class_id, track_id); class_confidence = 1."""
+    out = np.zeros(len(rows), dtype=BBOX_DTYPE)
+    for k, (b, cid, tid) in enumerate(rows):
+        out[k] = (t_us, b[0], b[1], b[2], b[3], cid, tid, 1.0)
+    return out

@@ -1,0 +1,502 @@
+"""`SequenceSource`: one synthetic sequence (scene + seed + speed k) rendered at any time, with exact labels.
+
+    src = SequenceSource(scene="mixed", seed=3, speed=2.0, width=320, height=240, duration_us=10_000_000)
+    for t in src.sample_times(lambda_px=1.0): frame = src.render(t).luminance   # -> EventSimulator.feed
+    boxes = src.labels(t_us)                                                  # BBOX_DTYPE
+
+State at time t (µs) is a closed-form function of t (objects at object time k·t, camera at t), set kinematically
+(qpos + mj_kinematics, no dynamics), so frames are deterministic and independent of the query order.
+
+Adaptive sampling (`sample_times`): the next render time t' is the largest with no *key point* moving more than
+λ px in the image between t and t' (checked at t' and at the midpoint, using the exact state; step grown at most 2x
+per sample). Key points: the 8 bounding-box corners of every rigid geom of every object (bird wings included, so
+wing tips bound the flap phase step), and, when the camera moves, the scene points hit by a 12x9 grid of rays
+(sky: points at infinity). Propeller and insect-wing discs are excluded from the displacement bound (their
+centres move with the body); instead their flicker phase advances at most 1/`flicker_steps` cycle per render.
+Rates are clamped to [min_hz, max_hz]; steps forced by max_hz are counted in `sampling_stats`.
+"""
+
+from __future__ import annotations
+
+import os
+import zlib
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from simbench.render import FrameRenderer, Intrinsics, RenderSettings, camera_world_to_cv, rgb_to_luminance
+
+import mujoco  # noqa: E402  (after simbench.render, which sets MUJOCO_GL)
+
+from chronofuse.errors import InputError
+from simbench import assets as A
+from simbench import labels as L
+from simbench.motion import (CameraRig, DroneTrajectory, FlapCycle, Trajectory, View, bird_trajectory,
+                             flicker_alpha, insect_trajectory)
+from simbench.scenes import CLASS_IDS, SceneConfig, load_scene
+
+GENERATOR_VERSION = "simbench-sequence-1"
+_FAR = np.array([0.0, 0.0, -1.0e4])
+
+
+@dataclass
+class RenderResult:
+    """A rendered frame: `luminance` (H, W) float32 linear [0, 1]; `rgb` (H, W, 3) uint8 sRGB or None."""
+
+    t_us: int
+    luminance: np.ndarray
+    rgb: np.ndarray | None = None
+
+
+@dataclass
+class _Obj:
+    spec: A.ObjectSpec
+    traj: Trajectory
+    flap: FlapCycle | None
+    flicker_phases: np.ndarray
+    body_id: int = -1
+    qadr: int = -1
+    wing_qadr: tuple[int, ...] = ()
+    geoms: np.ndarray = None          # all geom ids
+    rigid: np.ndarray = None          # non-flicker geom ids
+    flicker: np.ndarray = None        # flicker geom ids
+    surf: list = None                 # local surface points per geom (all geoms)
+    corners: list = None              # local bbox corners per rigid geom
+
+
+def _check_pos(name: str, v, kind=float, allow_zero=False):
+    try:
+        x = kind(v)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: expected a number, got {v!r}") from None
+    if not np.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
+        raise InputError(f"{name}: must be {'non-negative' if allow_zero else 'positive'}, got {v!r}")
+    return x
+
+
+class SequenceSource:
+    """One sequence: scene `scene` with random layout from `seed`, object motion `speed` x faster.
+
+    Args:
+        scene: a built-in scene name, a YAML path or a `SceneConfig`.
+        seed: integer seed; all randomness (layout, appearance, trajectories, camera) derives from it.
+        speed: speed multiplier k > 0 (object motion, flapping, propeller flicker k x faster; camera unchanged).
+        width, height: image size (px); duration_us: sequence length (µs); label_hz: label rate (Hz).
+        render: `RenderSettings` (defaults: no shadows/reflections/MSAA).
+    """
+
+    def __init__(self, scene: str | os.PathLike | SceneConfig = "mixed", seed: int = 0, speed: float = 1.0,
+                 width: int = 320, height: int = 240, duration_us: int = 10_000_000, label_hz: float = 60.0,
+                 render: RenderSettings | None = None):
+        self.cfg = load_scene(scene)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InputError(f"seed: expected a non-negative integer, got {seed!r}")
+        self.seed = int(seed)
+        self.speed = _check_pos("speed", speed)
+        self.width = int(_check_pos("width", width, int))
+        self.height = int(_check_pos("height", height, int))
+        if self.width < 8 or self.height < 8 or self.width > 4096 or self.height > 4096:
+            raise InputError(f"resolution {width}x{height}: each side must be in [8, 4096] px")
+        self.duration_us = int(_check_pos("duration_us", duration_us, int))
+        self.label_hz = _check_pos("label_hz", label_hz)
+        self.settings = render or RenderSettings()
+        self.intr = Intrinsics.from_fov(self.width, self.height, self.cfg.camera.hfov_deg)
+
+        self._root_entropy = [self.seed, zlib.crc32(self.cfg.name.encode()), 0x5EB]
+        root = np.random.SeedSequence(self._root_entropy)
+        s_layout, s_scenery, s_camera, s_motion = root.spawn(4)
+        rng = np.random.default_rng(s_layout)
+        light = self.cfg.light
+        if light == "random":
+            light = str(rng.choice(["day", "overcast", "dusk"]))
+        self.light = light
+        specs: list[A.ObjectSpec] = []
+        groups: list = []
+        for g in self.cfg.objects:
+            for _ in range(int(rng.integers(g.count[0], g.count[1] + 1))):
+                specs.append(A.sample_object(len(specs) + 1, g.cls, g.archetypes, rng))
+                groups.append(g)
+        self.rig = CameraRig(self.cfg.camera, np.random.default_rng(s_camera))
+        bpos, brot = self.rig.base()
+        # waypoints use a fixed 4:3 reference aspect so the scene does not depend on the resolution
+        th = np.tan(np.deg2rad(self.cfg.camera.hfov_deg) / 2)
+        view = View(bpos, brot, th, th * 0.75)
+        horizon = self.speed * self.duration_us * 1e-6 + 2.0
+        self._objs: list[_Obj] = []
+        streams = s_motion.spawn(max(1, len(specs)))
+        for spec, g, ss in zip(specs, groups, streams):
+            r_path, r_flap, r_flk = (np.random.default_rng(s) for s in ss.spawn(3))
+            if spec.cls == "drone":
+                tr = DroneTrajectory(r_path, view, spec.size_m, spec.archetype, g.apparent_size_deg,
+                                     g.in_view_fraction, horizon, g.speed_scale)
+            elif spec.cls == "bird":
+                tr = bird_trajectory(r_path, view, spec.size_m, g.apparent_size_deg, g.in_view_fraction, horizon,
+                                     g.speed_scale)
+            else:
+                tr = insect_trajectory(r_path, view, spec.size_m, g.apparent_size_deg, g.in_view_fraction,
+                                       horizon, g.speed_scale)
+            flap = FlapCycle(r_flap, spec.flap_hz, spec.glide, horizon) if spec.cls == "bird" else None
+            nflk = 4 if spec.cls == "drone" else 2
+            self._objs.append(_Obj(spec, tr, flap, r_flk.uniform(0, 2 * np.pi, nflk)))
+        cam = self.cfg.camera
+        range_m = cam.platform_range_m if cam.rig == "moving" else 0.0
+        pan = cam.pan_deg if cam.rig == "pan_tilt" else 0.0
+        self.scenery = A.build_scenery(self.cfg.background, light, np.random.default_rng(s_scenery), pan, range_m)
+        self.xml = A.scene_mjcf(self.scenery, specs, self.intr.vfov_deg)
+        self.model = mujoco.MjModel.from_xml_string(self.xml, self.scenery.files)
+        self.data = mujoco.MjData(self.model)
+        self._scratch = mujoco.MjData(self.model)
+        self._index()
+        self.renderer = FrameRenderer(self.model, self.width, self.height, self.settings)
+        self.sampling_stats: dict = {}
+
+    # ------------------------------------------------------------------------------------------------ model index
+    def _index(self) -> None:
+        m = self.model
+        self._rig_qadr = int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rig_free")])
+        self._cam_id = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "cam"))
+        self.geom_to_obj = np.full(m.ngeom + 1, -1, np.int64)  # index -1 (background) maps to -1
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+        for i, o in enumerate(self._objs):
+            n = f"obj{i}"
+            o.body_id = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n))
+            o.qadr = int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{n}_free")])
+            if o.spec.cls == "bird":
+                o.wing_qadr = tuple(int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{n}_wing{s}")])
+                                    for s in "LR")
+            gids = np.array([g for g, nm in enumerate(names) if nm.startswith(n + "_")], np.int64)
+            o.geoms = gids
+            o.flicker = np.array([g for g in gids if names[g].startswith(n + "_flk")], np.int64)
+            o.rigid = np.array([g for g in gids if not names[g].startswith(n + "_flk")], np.int64)
+            o.surf = [L.geom_surface_points(int(m.geom_type[g]), m.geom_size[g]) for g in gids]
+            o.corners = [L.geom_bbox_corners(int(m.geom_type[g]), m.geom_size[g]) for g in o.rigid]
+            self.geom_to_obj[gids] = i
+        self._flicker_base = {i: m.geom_rgba[o.flicker, 3].copy() for i, o in enumerate(self._objs)}
+
+    # ------------------------------------------------------------------------------------------------ state
+    def _set_state(self, data: mujoco.MjData, t_us: int, camera_pose=None, hide: set[int] | None = None,
+                   set_rgba: bool = True) -> None:
+        """Set every body (and flicker opacity) to its state at time `t_us` and run kinematics."""
+        t = t_us * 1e-6
+        to = self.speed * t
+        for i, o in enumerate(self._objs):
+            pos, _, _, quat = o.traj.state(to)
+            p = _FAR if hide and i in hide else pos[0]
+            data.qpos[o.qadr:o.qadr + 3] = p
+            data.qpos[o.qadr + 3:o.qadr + 7] = quat[0]
+            if o.flap is not None:
+                a = float(o.flap.angle(to)[0])
+                for q in o.wing_qadr:
+                    data.qpos[q] = a
+            if set_rgba and len(o.flicker):
+                alpha = flicker_alpha(to, o.spec.flicker_hz, o.flicker_phases[:len(o.flicker)],
+                                      base=float(self._flicker_base[i][0]))
+                self.model.geom_rgba[o.flicker, 3] = alpha[0]
+        if camera_pose is None:
+            cpos, crot = self.rig.pose(t)
+            cq = A_quat(crot)
+            cpos = cpos[0]
+        else:
+            cpos, cq = np.asarray(camera_pose[0], float), np.asarray(camera_pose[1], float)
+        data.qpos[self._rig_qadr:self._rig_qadr + 3] = cpos
+        data.qpos[self._rig_qadr + 3:self._rig_qadr + 7] = cq
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_camlight(self.model, data)
+
+    def _check_t(self, t_us) -> int:
+        if isinstance(t_us, bool) or not isinstance(t_us, (int, np.integer)):
+            raise InputError(f"t_us: expected an integer time in µs, got {t_us!r}")
+        if t_us < 0:
+            raise InputError(f"t_us: negative time {t_us}")
+        return int(t_us)
+
+    # ------------------------------------------------------------------------------------------------ rendering
+    def render(self, t_us: int, rgb: bool = False, camera_pose=None) -> RenderResult:
+        """Render the frame at `t_us` (µs). `camera_pose` = (pos (3,), quat wxyz (4,)) overrides the rig."""
+        t_us = self._check_t(t_us)
+        self._set_state(self.data, t_us, camera_pose)
+        img = self.renderer.rgb(self.data)
+        return RenderResult(t_us, rgb_to_luminance(img), img.copy() if rgb else None)
+
+    def segmentation(self, t_us: int, camera_pose=None) -> np.ndarray:
+        """(H, W) int64 object index per pixel (-1 = background), objects numbered as in `meta['objects']`."""
+        t_us = self._check_t(t_us)
+        self._set_state(self.data, t_us, camera_pose)
+        return self.geom_to_obj[self.renderer.segmentation(self.data)]
+
+    # ------------------------------------------------------------------------------------------------ geometry
+    def _cam(self, data) -> tuple[np.ndarray, np.ndarray]:
+        return camera_world_to_cv(data, self._cam_id)
+
+    def _amodal(self, data, i: int) -> tuple[np.ndarray, float]:
+        """Amodal box (x, y, w, h) of object i and its minimum depth (m); NaN box if entirely behind the camera."""
+        o = self._objs[i]
+        R, c = self._cam(data)
+        pts = (L.world_points(data, o.geoms, o.surf) - c) @ R.T
+        front = pts[:, 2] > 1e-3
+        if not front.any():
+            return np.full(4, np.nan), float(pts[:, 2].max())
+        uv, _ = self.intr.project(pts[front])
+        x0, y0 = uv.min(axis=0)
+        x1, y1 = uv.max(axis=0)
+        return np.array([x0, y0, x1 - x0, y1 - y0]), float(pts[front, 2].min())
+
+    def _keypoints(self, data) -> np.ndarray:
+        """World key points of all objects' rigid geoms (bbox corners), (N, 3)."""
+        pts = [L.world_points(data, o.rigid, o.corners) for o in self._objs]
+        return np.concatenate(pts) if pts else np.zeros((0, 3))
+
+    # ------------------------------------------------------------------------------------------------ labels
+    def label_times(self) -> np.ndarray:
+        """Label grid (int64 µs) at `label_hz` over [0, duration_us)."""
+        n = int(np.ceil(self.duration_us * self.label_hz / 1e6 - 1e-9))
+        t = np.round(np.arange(n) * 1e6 / self.label_hz).astype(np.int64)
+        return t[t < self.duration_us]
+
+    def _label_all(self, t_us: int, camera_pose=None) -> list[dict]:
+        t_us = self._check_t(t_us)
+        n = len(self._objs)
+        self._set_state(self.data, t_us, camera_pose)
+        full = self.geom_to_obj[self.renderer.segmentation(self.data)]
+        tight, vis = L.tight_boxes(full, n)
+        bare = self.geom_to_obj[self.renderer.segmentation(self.data, hide_static=True)]
+        _, alone = L.tight_boxes(bare, n)
+        amodal = [self._amodal(self.data, i) for i in range(n)]
+        # objects whose amodal boxes overlap another's: count their unoccluded pixels rendered alone
+        boxes = np.array([a[0] for a in amodal]).reshape(n, 4)
+        for i in range(n):
+            bi = boxes[i]
+            if not np.all(np.isfinite(bi)):
+                continue
+            for j in range(n):
+                bj = boxes[j]
+                if j != i and np.all(np.isfinite(bj)) and bi[0] < bj[0] + bj[2] and bj[0] < bi[0] + bi[2] \
+                        and bi[1] < bj[1] + bj[3] and bj[1] < bi[1] + bi[3]:
+                    self._set_state(self._scratch, t_us, camera_pose, hide=set(range(n)) - {i}, set_rgba=False)
+                    iso = self.geom_to_obj[self.renderer.segmentation(self._scratch, hide_static=True)]
+                    alone[i] = int(np.count_nonzero(iso == i))
+                    break
+        R, c = self._cam(self.data)
+        out = []
+        t = t_us * 1e-6
+        for i, o in enumerate(self._objs):
+            pos, vel, _, _ = o.traj.state(self.speed * t)
+            vel_world = self.speed * vel[0]
+            p_cam = R @ (pos[0] - c)
+            # camera-frame velocity by a central difference of the camera-frame position (±50 µs)
+            p_cam_v = self._cam_frame_velocity(i, t_us, camera_pose)
+            vf = float(vis[i] / alone[i]) if alone[i] > 0 else 0.0
+            vf = min(vf, 1.0)
+            tr = L.truncation(amodal[i][0], self.width, self.height)
+            kept, reason = L.keep_box(tight[i], int(vis[i]), vf, tr, self.cfg.labels)
+            out.append({
+                "track_id": o.spec.track_id, "class_id": CLASS_IDS[o.spec.cls], "class_name": o.spec.cls,
+                "archetype": o.spec.archetype, "t_us": t_us, "box": [float(v) for v in tight[i]],
+                "amodal_box": [float(v) for v in amodal[i][0]], "visible_px": int(vis[i]),
+                "unoccluded_px": int(alone[i]), "visible_fraction": vf, "truncation": tr, "kept": kept,
+                "reason": reason, "position_cam_m": p_cam.tolist(), "velocity_cam_mps": p_cam_v.tolist(),
+                "position_world_m": pos[0].tolist(), "velocity_world_mps": vel_world.tolist(),
+                "depth_m": float(p_cam[2])})
+        return out
+
+    def _cam_frame_velocity(self, i: int, t_us: int, camera_pose) -> np.ndarray:
+        o = self._objs[i]
+        h = 50
+        ps = []
+        for tt in (max(t_us - h, 0), t_us + h):
+            pos, _, _, _ = o.traj.state(self.speed * tt * 1e-6)
+            if camera_pose is None:
+                cpos, crot = self.rig.pose(tt * 1e-6)
+                Rc = crot.as_matrix()[0] * np.array([1, 1, 1])
+                # rig frame (x fwd, y left, z up) -> OpenCV camera (x right, y down, z fwd)
+                M = np.array([[0, -1, 0], [0, 0, -1], [1, 0, 0]], float)
+                ps.append(M @ Rc.T @ (pos[0] - cpos[0]))
+            else:
+                R, c = self._cam(self.data)
+                ps.append(R @ (pos[0] - c))
+        return (ps[1] - ps[0]) / ((t_us + h - max(t_us - h, 0)) * 1e-6)
+
+    def labels(self, t_us: int, camera_pose=None) -> np.ndarray:
+        """`BBOX_DTYPE` boxes at `t_us` (tight segmentation boxes passing the drop rules), by track id."""
+        rows = [(np.array(d["box"]), d["class_id"], d["track_id"]) for d in self._label_all(t_us, camera_pose)
+                if d["kept"]]
+        return L.boxes_array(int(t_us), rows)
+
+    def label_details(self, t_us: int, camera_pose=None) -> list[dict]:
+        """Per-object diagnostics at `t_us`: tight and amodal box, visible fraction, truncation, kept/reason,
+        3D position (m) and velocity (m/s) in the OpenCV camera frame (x right, y down, z forward) and world."""
+        return self._label_all(t_us, camera_pose)
+
+    def all_labels(self) -> np.ndarray:
+        """Labels at every `label_times()` entry, concatenated (sorted by t)."""
+        parts = [self.labels(int(t)) for t in self.label_times()]
+        return np.concatenate(parts) if parts else L.boxes_array(0, [])
+
+    # ------------------------------------------------------------------------------------------------ sampling
+    def _max_displacement(self, t0: int, t1: int, bg0) -> float:
+        """Max image displacement (px) of key points between t0 and t1 (points in view at either time)."""
+        d = self._scratch
+        self._set_state(d, t0, set_rgba=False)
+        R0, c0 = self._cam(d)
+        k0 = self._keypoints(d)
+        self._set_state(d, t1, set_rgba=False)
+        R1, c1 = self._cam(d)
+        k1 = self._keypoints(d)
+        best = 0.0
+        if len(k0):
+            uv0, z0 = self.intr.project((k0 - c0) @ R0.T)
+            uv1, z1 = self.intr.project((k1 - c1) @ R1.T)
+            ok = (z0 > 1e-3) & (z1 > 1e-3)
+            m = 2.0
+            inside = lambda uv: ((uv[:, 0] > -m) & (uv[:, 0] < self.width + m) & (uv[:, 1] > -m)  # noqa: E731
+                                 & (uv[:, 1] < self.height + m))
+            ok &= inside(np.nan_to_num(uv0, nan=-1e9)) | inside(np.nan_to_num(uv1, nan=-1e9))
+            if ok.any():
+                best = float(np.max(np.linalg.norm(uv1[ok] - uv0[ok], axis=1)))
+        if bg0 is not None:
+            pts, dirs, uv_ref = bg0
+            uvs = []
+            if len(pts):
+                uvs.append(self.intr.project((pts - c1) @ R1.T)[0])
+            if len(dirs):
+                uvs.append(self.intr.project(dirs @ R1.T)[0])
+            uv1 = np.concatenate(uvs)
+            disp = np.linalg.norm(uv1 - uv_ref, axis=1)
+            disp = np.where(np.isfinite(disp), disp, 1e9)
+            best = max(best, float(disp.max()))
+        return best
+
+    def _background_points(self, t0: int):
+        """Scene points hit by a 12x9 grid of rays at t0 (static scenery only) and directions of sky rays."""
+        d = self._scratch
+        self._set_state(d, t0, set_rgba=False)
+        R, c = self._cam(d)
+        us = np.linspace(0.5, self.width - 0.5, 12)
+        vs = np.linspace(0.5, self.height - 0.5, 9)
+        uu, vv = np.meshgrid(us, vs)
+        rays_cv = np.stack([(uu.ravel() - self.intr.cx) / self.intr.fx, (vv.ravel() - self.intr.cy) / self.intr.fy,
+                            np.ones(uu.size)], axis=1)
+        rays_w = rays_cv @ R  # R^T applied to row vectors
+        group = np.zeros(6, np.uint8)
+        group[A.STATIC_GROUP] = 1
+        gid = np.zeros(1, np.int32)
+        hits, dirs, ref_h, ref_d = [], [], [], []
+        for k, v in enumerate(rays_w):
+            vn = v / np.linalg.norm(v)
+            dist = mujoco.mj_ray(self.model, d, c, vn, group, 1, -1, gid)
+            uvk = (float(uu.ravel()[k]), float(vv.ravel()[k]))
+            if dist >= 0:
+                hits.append(c + vn * dist)
+                ref_h.append(uvk)
+            else:
+                dirs.append(vn)
+                ref_d.append(uvk)
+        return (np.array(hits).reshape(-1, 3), np.array(dirs).reshape(-1, 3), np.array(ref_h + ref_d).reshape(-1, 2))
+
+    def sample_times(self, lambda_px: float = 1.0, min_hz: float = 30.0, max_hz: float = 10000.0,
+                     flicker_steps: int = 8) -> Iterator[int]:
+        """Adaptive render times (µs): strictly increasing, first 0, last `duration_us` (see module docstring)."""
+        lam = _check_pos("lambda_px", lambda_px)
+        min_hz = _check_pos("min_hz", min_hz)
+        max_hz = _check_pos("max_hz", max_hz)
+        if max_hz < min_hz:
+            raise InputError(f"max_hz ({max_hz}) must be >= min_hz ({min_hz})")
+        dt_max = max(1, int(1e6 / min_hz))
+        dt_min = max(1, int(np.ceil(1e6 / max_hz)))
+        fl = [o.spec.flicker_hz for o in self._objs if len(o.flicker)]
+        if fl and flicker_steps > 0:
+            dt_max = max(dt_min, min(dt_max, int(1e6 / (flicker_steps * self.speed * max(fl)))))
+        moving_cam = self.cfg.camera.rig != "static"
+        stats = {"n": 1, "forced_by_max_hz": 0, "lambda_px": lam, "min_hz": min_hz, "max_hz": max_hz,
+                 "flicker_steps": flicker_steps, "dt_max_us": dt_max, "dt_min_us": dt_min}
+        self.sampling_stats = stats
+        t, dt = 0, min(dt_max, 1000)
+        yield 0
+        D = self.duration_us
+        while t < D:
+            bg = self._background_points(t) if moving_cam else None
+            dt = min(dt_max, 2 * dt)
+            while True:
+                t1 = min(t + dt, D)
+                disp = self._max_displacement(t, t1, bg)
+                if disp <= lam and t1 - t >= 2:
+                    mid = (t + t1) // 2
+                    disp = max(disp, self._max_displacement(t, mid, bg))
+                if disp <= lam:
+                    break
+                if dt <= dt_min:
+                    stats["forced_by_max_hz"] += 1
+                    break
+                dt = max(dt_min, min(dt - 1, int(dt * 0.9 * lam / disp)))
+            t = min(t + dt, D)
+            stats["n"] += 1
+            yield t
+
+    # ------------------------------------------------------------------------------------------------ meta
+    def object_states(self, t_us: int) -> list[dict]:
+        """World-frame state of each object at `t_us`: position (m), velocity (m/s, real time), quaternion wxyz."""
+        t = self._check_t(t_us) * 1e-6
+        out = []
+        for o in self._objs:
+            pos, vel, acc, quat = o.traj.state(self.speed * t)
+            out.append({"track_id": o.spec.track_id, "class_id": CLASS_IDS[o.spec.cls],
+                        "position_m": pos[0].tolist(), "velocity_mps": (self.speed * vel[0]).tolist(),
+                        "acceleration_mps2": (self.speed**2 * acc[0]).tolist(), "quat_wxyz": quat[0].tolist()})
+        return out
+
+    def camera_pose(self, t_us: int) -> tuple[np.ndarray, np.ndarray]:
+        """Rig pose at `t_us`: world position (3,) and quaternion wxyz (4,) (rig frame x fwd, y left, z up)."""
+        pos, rot = self.rig.pose(self._check_t(t_us) * 1e-6)
+        return pos[0], A_quat(rot)
+
+    @property
+    def meta(self) -> dict:
+        """JSON-serialisable description of the sequence (see CONTRACTS.md meta.json)."""
+        objs = []
+        for i, o in enumerate(self._objs):
+            d = o.spec.to_meta()
+            d.update(class_id=CLASS_IDS[o.spec.cls], object_index=i, trajectory=o.traj.describe())
+            if o.flap is not None:
+                d["flapping"] = o.flap.describe()
+            objs.append(d)
+        return {
+            "generator": GENERATOR_VERSION, "scene": self.cfg.name, "scene_config": self.cfg.to_dict(),
+            "seed": self.seed, "seeds": {"root": self._root_entropy, "streams": ["layout", "scenery", "camera",
+                                                                               "motion"]},
+            "speed": self.speed, "duration_us": self.duration_us, "label_hz": self.label_hz,
+            "camera": {"intrinsics": self.intr.to_dict(), **self.rig.describe(),
+                       "frame": "OpenCV camera frame for 3D labels: x right, y down, z forward"},
+            "objects": objs, "light": self.light, "scenery_counts": self.scenery.counts,
+            "render": {"width": self.width, "height": self.height, "shadows": self.settings.shadows,
+                       "reflections": self.settings.reflections, "multisamples": self.settings.multisamples,
+                       "luminance": "linear Rec.709 Y from sRGB-decoded RGB, float32 [0,1]",
+                       "props": "semi-transparent discs, opacity flicker at flicker_hz*k (aliased blade pass)",
+                       "mujoco": mujoco.__version__},
+            "label_rules": self.cfg.to_dict()["labels"],
+        }
+
+    def close(self) -> None:
+        """Release the GL contexts."""
+        r = getattr(self, "renderer", None)
+        if r is not None:
+            r.close()
+            self.renderer = None
+
+    def __enter__(self) -> "SequenceSource":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def A_quat(rot) -> np.ndarray:
+    """Quaternion wxyz (4,) of a single scipy Rotation (possibly of length 1)."""
+    q = np.atleast_2d(rot.as_quat())[0]
+    return np.array([q[3], q[0], q[1], q[2]])
