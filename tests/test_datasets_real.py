@@ -126,6 +126,16 @@ def test_gen4_h5_legacy_boxes_filters_and_downsampling(tmp_path):
     seq.close()
 
 
+def test_bisect_left_matches_searchsorted():
+    from chronofuse.datasets.gen4 import bisect_left
+
+    rng = np.random.default_rng(0)
+    rec = np.zeros(50_000, [("t", "<u4"), ("v", "<i4")])
+    rec["t"] = np.sort(rng.integers(0, 3000, rec.size))  # many duplicates; a strided column
+    for v in [-1, 0, 1, 1500, 2999, 3000, 10**6] + rng.integers(0, 3000, 50).tolist():
+        assert bisect_left(rec["t"], max(v, 0)) == int(np.searchsorted(rec["t"].copy(), max(v, 0)))
+
+
 def test_gen4_bad_files(tmp_path):
     ev = random_events(100, 100_000, seed=5)
     np.save(tmp_path / "a_bbox.npy", gen4_boxes(3, 0, 100_000))

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from chronofuse.datasets.base import IndexedSequence
+from chronofuse.datasets.gen4 import bisect_left
 from chronofuse.datasets.labels_txt import read_coordinates, rows_to_boxes
 from chronofuse.errors import InputError
 from chronofuse.io import EVENT_DTYPE, empty_events
@@ -113,8 +114,8 @@ class NpyEvents:
     def index_of(self, t_us: int) -> int:
         """First event index with time (µs) >= `t_us`."""
         if self._int_us:
-            return int(np.searchsorted(self._t, int(t_us), side="left"))
-        i = int(np.searchsorted(self._t, (t_us - 1) / self.factor, side="left"))
+            return bisect_left(self._t, int(t_us))
+        i = bisect_left(self._t, (t_us - 1) / self.factor)
         k = 1024
         while i < self.num_events:  # refine over the (<= 1.5 µs wide) rounding band
             chunk = self._to_us(np.asarray(self._t[i:i + k]))

@@ -94,6 +94,22 @@ def prophesee_filter(boxes: np.ndarray, skip_ts_us: int = SKIP_TS_US, min_box_di
 
 
 # -- .dat -------------------------------------------------------------------------------------------------------
+def bisect_left(col: np.ndarray, value: float, lo: int = 0, hi: int | None = None) -> int:
+    """First index in sorted `col[lo:hi]` with ``col[i] >= value``, touching O(log n) elements of `col`.
+
+    `np.searchsorted` copies a non-contiguous (memory-mapped, strided) array whole; this bisects with scalar
+    reads down to 4096 elements, then searches that slice.
+    """
+    hi = col.shape[0] if hi is None else hi
+    while hi - lo > 4096:
+        mid = (lo + hi) // 2
+        if col[mid] < value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo + int(np.searchsorted(np.ascontiguousarray(col[lo:hi]), value, side="left"))
+
+
 def read_dat_header(path: Path) -> tuple[dict[str, str], int, int, int]:
     """Parse a DAT header: returns (key -> value, offset of the first record, event type, event size)."""
     header: dict[str, str] = {}
@@ -143,8 +159,10 @@ class DatReader:
 
     def index_of(self, t_us: int) -> int:
         """First record index with ``t >= t_us`` (bisection on the memory-mapped time column)."""
-        t_us = min(max(int(t_us), 0), 1 << 32)
-        return int(np.searchsorted(self._t, t_us, side="left"))
+        t_us = int(t_us)
+        if t_us > 0xFFFFFFFF:
+            return self.num_events
+        return bisect_left(self._t, max(t_us, 0))
 
     def read_index(self, i0: int, i1: int) -> np.ndarray:
         """Records ``[i0, i1)`` decoded to `EVENT_DTYPE`."""
