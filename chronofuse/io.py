@@ -134,10 +134,15 @@ def _json_default(o: Any) -> Any:
 def save_labels(path: str | os.PathLike, boxes: np.ndarray) -> None:
     """Save `BBOX_DTYPE` boxes (sorted by t) as ``labels.npy``, atomically."""
     boxes = validate_boxes(boxes)
+    # copy field by field into zeros: the dtype's 4 padding bytes are otherwise whatever np.empty/fancy indexing
+    # left there, and the same boxes would not give the same file bytes
+    clean = np.zeros(boxes.shape, BBOX_DTYPE)
+    for name in BBOX_DTYPE.names:
+        clean[name] = boxes[name]
     tmp = atomic_path(Path(path))
     try:
         with open(tmp, "wb") as f:
-            np.save(f, boxes, allow_pickle=False)
+            np.save(f, clean, allow_pickle=False)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
