@@ -78,6 +78,17 @@ def rvt_timestamps(label_t: np.ndarray, dt_us: int = DT_MS * 1000, label_period_
     return frame_t, repr_t, f2r
 
 
+def _canonical(parts: list[np.ndarray]) -> np.ndarray:
+    """Concatenate into a zero-initialised BBOX_DTYPE array (padding bytes zero: same input → same bytes)."""
+    n = sum(int(p.size) for p in parts)
+    out = np.zeros(n, BBOX_DTYPE)
+    if n:
+        cat = np.concatenate(parts)
+        for name in BBOX_DTYPE.names:
+            out[name] = cat[name]
+    return out
+
+
 def crop_to_fov(boxes: np.ndarray, height: int, width: int, min_box_side: float = 0.0) -> np.ndarray:
     """RVT's ``crop_to_fov_filter`` (clip corners to [0, W−1]×[0, H−1], drop empty boxes), then a side filter."""
     b = boxes.copy()
@@ -114,7 +125,7 @@ def export_sequence(seq_dir: Path, out_seq: Path, label_period_ms: int = DT_MS, 
             lo = np.searchsorted(labels["t"], frame_t, side="left")
             hi = np.searchsorted(labels["t"], frame_t, side="right")
             per_frame = [labels[a:b] for a, b in zip(lo, hi)]
-            lab = np.concatenate(per_frame).astype(BBOX_DTYPE)  # concatenate drops the padding
+            lab = _canonical(per_frame)
             idx = np.cumsum([0] + [len(x) for x in per_frame[:-1]]).astype(np.int64)
             np.savez(lab_dir / "labels.npz", labels=lab, objframe_idx_2_label_idx=idx)
             np.save(lab_dir / "timestamps_us.npy", frame_t)

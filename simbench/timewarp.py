@@ -92,7 +92,9 @@ def timewarp_sequence(src: Path, dst: Path, k: Fraction) -> dict[str, Any]:
                     ev["t"] = warp_times(ev["t"], k)
                     w.append(ev)
                 w.close(duration_us=new_duration)
-        out_labels = labels.copy()
+        out_labels = np.zeros(labels.size, labels.dtype)  # zeroed padding bytes: deterministic labels.npy
+        for name in labels.dtype.names:
+            out_labels[name] = labels[name]
         out_labels["t"] = warp_times(labels["t"], k)
         save_labels(tmp / "labels.npy", out_labels)
         if (src / "frames.h5").is_file():

@@ -100,3 +100,16 @@ def write_tiny_sequence(folder: Path, seed: int = 0, n_events: int = 5000, durat
             f["frames"] = rng.integers(0, 255, (ft.size, height, width, 3), dtype=np.uint8)
             f["t"] = ft
     return ev, boxes
+
+
+class SlowFakeSource(FakeSource):
+    """`FakeSource` that sleeps 20 ms per render, so a test can kill a generator mid-run."""
+
+    def render(self, t_us: int, rgb: bool = False):
+        import time
+        time.sleep(0.02)
+        return super().render(t_us, rgb)
+
+
+def slow_fake_source(job) -> SlowFakeSource:
+    return SlowFakeSource(job)

@@ -39,6 +39,22 @@ TMP_PREFIX = ".tmp-"
 CLASS_NAMES = ["drone", "bird", "insect"]
 
 
+def canonical_boxes(parts: list[np.ndarray]) -> np.ndarray:
+    """Concatenate box arrays into a fresh, zero-initialised `BBOX_DTYPE` array sorted by t (stable).
+
+    Copying field by field keeps the dtype's 4 padding bytes zero — `np.concatenate`/`astype` leave them
+    uninitialised, which would make ``labels.npy`` differ from run to run.
+    """
+    n = sum(int(p.size) for p in parts)
+    out = np.zeros(n, BBOX_DTYPE)
+    if n:
+        cat = np.concatenate(parts)
+        order = np.argsort(cat["t"], kind="stable")
+        for name in BBOX_DTYPE.names:  # fancy indexing of padded dtypes also leaves padding uninitialised
+            out[name] = cat[name][order]
+    return out
+
+
 def generator_version() -> str:
     import simbench
     return str(getattr(simbench, "__version__", "0"))
@@ -107,14 +123,14 @@ def write_sequence(job: SequenceJob, folder: Path, factory: Callable[[SequenceJo
     w, h, duration = int(c["width"]), int(c["height"]), int(c["duration_us"])
     timers = StageTimers()
     wall0 = time.perf_counter()
-    with timers("render"):
+    with timers("setup"):
         src = factory(job)
     try:
         dvs = dvs_config(c["dvs"])
         sim = EventSimulator(h, w, dvs, seed=job.dvs_seed)
         with timers("labels"):
             label_t = np.asarray(src.label_times(), dtype=np.int64)
-        with timers("render"):
+        with timers("sampling"):
             render_t = np.fromiter(src.sample_times(lambda_px=float(c["lambda_px"])), dtype=np.int64)
         frame_t = frame_times(duration, float(c["frames_hz"])) if c["frames"] else np.zeros(0, np.int64)
         times = np.union1d(render_t, frame_t)
@@ -185,16 +201,17 @@ def write_sequence(job: SequenceJob, folder: Path, factory: Callable[[SequenceJo
             raise
 
         with timers("labels"):
-            lab = np.concatenate(boxes).astype(BBOX_DTYPE) if boxes else np.zeros(0, BBOX_DTYPE)  # keep padding
-            lab = lab[np.argsort(lab["t"], kind="stable")]
+            lab = canonical_boxes(boxes)
         with timers("io"):
             save_labels(folder / "labels.npy", lab)
         src_meta = dict(src.meta)
+        sampling_stats = dict(getattr(src, "sampling_stats", {}) or {})
     finally:
         src.close()
 
     classes, per_class = np.unique(lab["class_id"], return_counts=True)
     meta = dict(src_meta)
+    src_seeds, src_gen = meta.pop("seeds", None), meta.pop("generator", None)
     meta.update({
         "sequence": job.name,
         "split": job.split,
@@ -205,16 +222,17 @@ def write_sequence(job: SequenceJob, folder: Path, factory: Callable[[SequenceJo
         "width": w,
         "height": h,
         "class_names": CLASS_NAMES,
-        "seeds": {"dataset": int(c["seed"]), "index": job.index, "scene": job.scene_seed, "dvs": job.dvs_seed},
+        "seeds": {"dataset": int(c["seed"]), "index": job.index, "scene": job.scene_seed, "dvs": job.dvs_seed,
+                  "source": src_seeds},
         "dvs": {"preset": c["dvs"], **dataclasses.asdict(dvs)},
         "sampling": {"lambda_px": float(c["lambda_px"]), "renders": int(is_render.sum()),
-                     "frames_hz": float(c["frames_hz"]) if c["frames"] else None},
+                     "frames_hz": float(c["frames_hz"]) if c["frames"] else None, **sampling_stats},
         "counts": {"events": n_events, "events_on": n_on, "events_off": n_events - n_on, "boxes": int(lab.size),
                    "label_times": int(label_t.size), "renders": int(is_render.sum()),
                    "frames": int(is_frame.sum()) if c["frames"] else 0,
                    "boxes_per_class": {CLASS_NAMES[int(k)] if int(k) < len(CLASS_NAMES) else str(int(k)): int(n)
                                        for k, n in zip(classes, per_class)}},
-        "generator": {"name": "simbench generate", "version": generator_version()},
+        "generator": {"name": "simbench generate", "version": generator_version(), "source": src_gen},
     })
     t = timers.as_dict()
     t["total"] = round(time.perf_counter() - wall0, 6)
