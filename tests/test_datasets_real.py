@@ -161,7 +161,9 @@ def test_gen4_bad_files(tmp_path):
 
 # ---------------------------------------------------------------------------------------------------------------
 # FRED: spec-exact EVT3 encoder (docs.prophesee.ai "EVT 3.0 Format"): 16-bit little-endian words, type in bits 15..12
-def encode_evt3(ev: np.ndarray, height: int = H, width: int = W, header: bool = True) -> bytes:
+def encode_evt3(ev: np.ndarray, height: int = H, width: int = W, header: bool = True, trigger_every: int = 0
+                ) -> bytes:
+    """`trigger_every` > 0 interleaves an EXT_TRIGGER word (type 0xA) after every that many events."""
     words: list[int] = []
     period = -1  # current 4096-µs period (t >> 12), emitted as TIME_HIGH (12 bits, wraps every 2^24 µs)
     low = y_cur = None
@@ -189,6 +191,8 @@ def encode_evt3(ev: np.ndarray, height: int = H, width: int = W, header: bool = 
             words.append((0x5000 | mask) if mask < 256 and x[j - 1] - x[i] < 8 else (0x4000 | mask))
         else:
             words.append(0x2000 | (int(p[i]) << 11) | int(x[i]))
+        if trigger_every and i // trigger_every != j // trigger_every:
+            words.append(0xA000 | (1 << 8) | (i // trigger_every) % 2)  # channel 1, alternating edge
         i = j
     head = (f"% camera_integrator_name Prophesee\n% evt 3.0\n% format EVT3;height={height};width={width}\n"
             f"% geometry {width}x{height}\n% end\n").encode() if header else b""
@@ -218,11 +222,11 @@ COORDS = """0.0: 10.0, 20.0, 50.5, 60.0, 1, DJI Mini 2
 """
 
 
-def make_fred_seq(folder, ev: np.ndarray, coords: str = COORDS, raw: bool = True) -> None:
+def make_fred_seq(folder, ev: np.ndarray, coords: str = COORDS, raw: bool = True, trigger_every: int = 0) -> None:
     (folder / "Event").mkdir(parents=True)
     (folder / "coordinates.txt").write_text(coords)
     if raw:
-        (folder / "Event" / "events.raw").write_bytes(encode_evt3(ev))
+        (folder / "Event" / "events.raw").write_bytes(encode_evt3(ev, trigger_every=trigger_every))
     else:
         from chronofuse.io import write_events
 
@@ -231,7 +235,7 @@ def make_fred_seq(folder, ev: np.ndarray, coords: str = COORDS, raw: bool = True
 
 def test_fred_evt3_roundtrip_cache_and_labels(tmp_path):
     ev = fred_events(seed=7, t_max=20_000_000)  # > 2^24 µs: the 24-bit EVT3 time base wraps once
-    make_fred_seq(tmp_path / "data" / "0", ev)
+    make_fred_seq(tmp_path / "data" / "0", ev, trigger_every=97)  # trigger words are not CD events
     cache = tmp_path / "cache"
     seq = load_sequence(tmp_path / "data" / "0", format="fred", cache_dir=cache)
     assert (seq.height, seq.width, seq.meta["source"]) == (H, W, "evt3")
@@ -452,3 +456,34 @@ def test_check_cli_stats_and_errors(tmp_path, capsys):
     assert cli_main(["datasets", "check", str(tmp_path / "g"), "--format", "gen4"]) == 2
     assert "time goes back at event 51" in capsys.readouterr().err
     assert cli_main(["datasets", "check", str(tmp_path / "nope"), "--format", "evflying"]) == 2
+
+
+def test_check_each_format_counts(tmp_path):
+    ev = random_events(3000, 400_000, seed=21)
+    (tmp_path / "gen4").mkdir()
+    write_dat(tmp_path / "gen4" / "a_td.dat", ev)
+    boxes = gen4_boxes(30, 1, 400_000)
+    boxes["x"][0] = -10  # partly outside: counted, not an error
+    np.save(tmp_path / "gen4" / "a_bbox.npy", boxes)
+    rep = check_dataset(tmp_path / "gen4", "gen4").as_dict()
+    kept = boxes[boxes["class_id"] < 3]
+    names = ["pedestrian", "two-wheeler", "car"]
+    assert rep["events"] == ev.size and rep["boxes"] == kept.size
+    assert rep["boxes_per_class"] == {names[c]: int((kept["class_id"] == c).sum()) for c in np.unique(kept["class_id"])}
+    assert rep["boxes_partly_outside"] == int(kept["x"][0] < 0)
+    assert rep["duration_s"] == pytest.approx(max(int(ev["t"][-1]), int(kept["t"][-1])) / 1e6 + 1e-6)
+    write_evflying(tmp_path / "evf" / "test" / "s", np.stack([ev["t"], ev["x"], ev["y"], ev["p"]], 1))
+    rep = check_dataset(tmp_path / "evf", "evflying").as_dict()
+    assert rep["events"] == ev.size and rep["boxes_per_class"] == {"bird": 2, "drone": 1, "insect": 1}
+    write_rvt(tmp_path / "rvt" / "test" / "q")
+    rep = check_dataset(tmp_path / "rvt", "rvt").as_dict()
+    assert rep["sequences"] == 1 and rep["events"] == 0 and rep["boxes_per_class"] == {"0": 2, "1": 1}
+    # boxes far from the events in time: a warning (clock offset), not an error
+    make_fred_seq(tmp_path / "fred" / "late", ev, coords="100.0: 1, 2, 30, 40, 1, m\n", raw=False)
+    rep = check_dataset(tmp_path / "fred", "fred").as_dict()
+    assert any("do not overlap" in w for w in rep["warnings"])
+
+
+def test_datasets_cli_needs_action(capsys):
+    assert cli_main(["datasets"]) == 2
+    assert "missing action" in capsys.readouterr().err
