@@ -298,3 +298,18 @@ def test_cuda_matches_cpu():
     loss, parts = m.train().loss(gpu[-1], [torch.tensor([[0.0, 20, 20, 10, 10]], device="cuda"),
                                            torch.zeros(0, 5, device="cuda")])
     assert loss.is_cuda and parts["num_fg"] > 0
+
+
+def test_window_and_grid_partitions():
+    from chronofuse.models.rvt import grid_partition, grid_reverse, window_partition, window_reverse
+    x = torch.arange(2 * 8 * 12 * 3, dtype=torch.float32).view(2, 8, 12, 3)
+    p = (2, 3)
+    w = window_partition(x, p)
+    g = grid_partition(x, p)
+    assert w.shape == g.shape == (2 * 4 * 4, 6, 3)
+    assert torch.equal(window_reverse(w, p, 8, 12), x) and torch.equal(grid_reverse(g, p, 8, 12), x)
+    # a window holds a contiguous 2x3 block; a grid group holds tokens spaced (8/2, 12/3) = (4, 4) apart
+    assert torch.equal(w[0], x[0, 0:2, 0:3].reshape(6, 3))
+    assert torch.equal(g[0], x[0, 0::4, 0::4].reshape(6, 3))
+    m = build_model("nano", "rvt")
+    assert m.encoder.partition_size(256, 320) == (4, 5)   # RVT: padded input / (32 * partition_split_32)
