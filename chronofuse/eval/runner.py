@@ -140,10 +140,11 @@ def load_predictions(path: str | Path, gt: GroundTruth) -> tuple[dict, dict, dic
 
 
 def predict_with_checkpoint(ckpt: str | Path, gt: GroundTruth, device: str = "cpu", conf_threshold: float = 0.1,
-                            nms_threshold: float = 0.45) -> tuple[dict, dict, dict, Any]:
+                            nms_threshold: float = 0.45, warmup: bool = True) -> tuple[dict, dict, dict, Any]:
     """Run a checkpoint over every sequence: (predictions, step_times, measured runtimes µs, train config).
 
     Measured runtime of a step = representation + inference + decoding/NMS wall-clock time (`predict_sequence`).
+    With `warmup`, the first sequence is run once untimed before.
     """
     try:
         from chronofuse.data.windows import step_times as grid_of
@@ -151,6 +152,9 @@ def predict_with_checkpoint(ckpt: str | Path, gt: GroundTruth, device: str = "cp
     except ImportError as exc:
         raise InputError(f"--ckpt needs chronofuse.inference and chronofuse.models ({exc})") from None
     model, cfg = load_checkpoint(ckpt, map_location=device)
+    if warmup and gt.sequences:  # first calls are slow (allocation, kernel selection): keep them out of timings
+        predict_sequence(model, gt.sequences[0], cfg.data, conf_threshold=conf_threshold,
+                         nms_threshold=nms_threshold, device=device)
     preds, steps, rts = {}, {}, {}
     for k, s in zip(gt.keys, gt.sequences):
         timings: list[dict] = []
