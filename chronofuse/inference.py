@@ -97,7 +97,17 @@ def predict_sequence(model: torch.nn.Module, seq: Sequence, data_cfg: DataConfig
         if timings is not None:
             timings.append({"repr_ms": (t1 - t0) * 1e3, "inference_ms": (t2 - t1) * 1e3,
                             "postprocess_ms": (t3 - t2) * 1e3})
-    return np.concatenate(out) if out else np.zeros(0, dtype=BBOX_DTYPE)
+    return _concat_boxes(out)
+
+
+def _concat_boxes(parts: list[np.ndarray]) -> np.ndarray:
+    """Concatenate BBOX_DTYPE arrays keeping the exact dtype (np.concatenate drops the 4 padding bytes)."""
+    res = np.zeros(sum(p.size for p in parts), dtype=BBOX_DTYPE)
+    i = 0
+    for p in parts:
+        res[i:i + p.size] = p
+        i += p.size
+    return res
 
 
 def predict_sequences(model: torch.nn.Module, sequences: list[Sequence], data_cfg: DataConfig,

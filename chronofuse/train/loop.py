@@ -257,7 +257,8 @@ def _train(cfg: TrainConfig, out: Path, ckpt: dict | None, stop_at: int | None, 
             if cfg.clip_grad > 0:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip_grad)
             optimizer.step()
-            scheduler.step()
+            if step + 1 < cfg.steps:  # the schedule has `steps` values; none is needed after the last step
+                scheduler.step()
             state = new_state.detach()
             step += 1
             dt = time.perf_counter() - t0

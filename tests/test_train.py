@@ -1,0 +1,187 @@
+"""chronofuse.train and `chronofuse train`: schedule, CLI run + logs, bit-exact resume, --init, SIGINT,
+checkpoint errors, inference helper, DDP with 2 CPU processes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from chronofuse.cli import main as cli_main
+from chronofuse.data import DataConfig
+from chronofuse.data.synthetic import write_toy_dataset
+from chronofuse.datasets import find_sequences, load_sequence
+from chronofuse.errors import InputError
+from chronofuse.inference import load_checkpoint, predict_sequence
+from chronofuse.io import BBOX_DTYPE
+from chronofuse.train import COLUMNS, TrainConfig, read_checkpoint, read_log, scaled_lr, train
+from chronofuse.train.optim import build_optimizer, build_scheduler
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory) -> Path:
+    return write_toy_dataset(tmp_path_factory.mktemp("toyds"), splits={"train": 2, "val": 1}, height=64, width=64,
+                             duration_us=300_000)
+
+
+def _cfg(data: Path, **kw) -> TrainConfig:
+    base = dict(data_dir=str(data), steps=4, batch_size=2, seq_len=2, val_every=2, ckpt_every=2, log_every=1,
+                threads=1, seed=0, val_batches=2)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_lr_recipe_and_schedule():
+    assert scaled_lr(8) == pytest.approx(2e-4) and scaled_lr(24) == pytest.approx(3.464e-4, rel=1e-3)
+    cfg = TrainConfig(data_dir="x", steps=1000)
+    opt = build_optimizer(torch.nn.Linear(2, 2), cfg, 1e-3)
+    sch = build_scheduler(opt, cfg, 1e-3)
+    lrs = []
+    for i in range(cfg.steps):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        if i + 1 < cfg.steps:  # as the training loop does
+            sch.step()
+    assert lrs[0] == pytest.approx(1e-3 / 25) and max(lrs) == pytest.approx(1e-3, rel=1e-3)
+    assert int(np.argmax(lrs)) == 4 and min(lrs) > 0  # pct_start 0.005 of 1000 steps
+    assert lrs[-1] == pytest.approx(1e-3 / 1e4)  # final lr = max lr / final_div_factor (RVT's meaning)
+
+
+def test_cli_train_writes_logs_checkpoints_and_predicts(data, tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = cli_main(["train", "--data", str(data), "--variant", "chronofuse", "--size", "nano", "--horizon-ms",
+                   "33.333", "--steps", "3", "--batch-size", "2", "--seq-len", "2", "--out", str(out),
+                   "--val-every", "3", "--val-batches", "2", "--log-every", "1", "--threads", "1", "--no-progress"])
+    assert rc == 0
+    rows = read_log(out / "log.csv")
+    assert list(rows[0]) == COLUMNS and [r["step"] for r in rows] == ["1", "2", "3"]
+    assert all(float(r["train_loss"]) > 0 and float(r["samples_per_s"]) > 0 for r in rows)
+    assert rows[-1]["val_loss"] and not rows[0]["val_loss"]
+    ck = read_checkpoint(out / "last.pt")
+    assert ck["step"] == 3 and ck["world_size"] == 1 and ck["model_info"]["variant"] == "chronofuse"
+    assert {"rng", "sampler", "stream_state"} <= set(ck["ranks"][0]) and (out / "best.pt").is_file()
+    model, cfg = load_checkpoint(out / "last.pt")
+    assert cfg.data.horizon_us == 33333 and cfg.num_classes == 3 and not model.training
+    seq = load_sequence(find_sequences(data / "speed_1x" / "val")[0])
+    timings: list = []
+    pred = predict_sequence(model, seq, cfg.data, conf_threshold=0.0, timings=timings)
+    steps = np.arange(cfg.data.t0_us, seq.duration_us, cfg.data.stride_us)
+    assert pred.dtype == BBOX_DTYPE and len(timings) == steps.size
+    assert set(np.unique(pred["t"])) <= set(steps.tolist())
+    assert (pred["x"] >= 0).all() and (pred["x"] + pred["w"] <= 64 + 1e-3).all() and (pred["h"] > 0).all()
+    assert set(timings[0]) == {"repr_ms", "inference_ms", "postprocess_ms"}
+    # a second run into the same folder needs --resume
+    assert cli_main(["train", "--data", str(data), "--steps", "3", "--out", str(out), "--no-progress"]) == 2
+    assert "--resume" in capsys.readouterr().err
+
+
+def test_resume_is_bit_exact(data, tmp_path):
+    """2N steps straight == N steps, stop, resume N more: identical weights, optimizer and sampler state."""
+    a = train(_cfg(data), tmp_path / "a", progress=False)
+    b1 = train(_cfg(data), tmp_path / "b", stop_at=2, progress=False)
+    assert b1.step == 2 and a.step == 4
+    b2 = train(_cfg(data, steps=999), tmp_path / "b", resume=True, progress=False)  # saved config wins
+    assert b2.step == 4
+    ca, cb = read_checkpoint(tmp_path / "a" / "last.pt"), read_checkpoint(tmp_path / "b" / "last.pt")
+    for k, v in ca["model"].items():
+        assert torch.equal(v, cb["model"][k]), k
+    oa, ob = ca["optimizer"]["state"], cb["optimizer"]["state"]
+    assert all(torch.equal(oa[i]["exp_avg_sq"], ob[i]["exp_avg_sq"]) for i in oa)
+    assert ca["ranks"][0]["sampler"]["batches"] == cb["ranks"][0]["sampler"]["batches"] == 4
+    la, lb = read_log(tmp_path / "a" / "log.csv"), read_log(tmp_path / "b" / "log.csv")
+    assert [r["train_loss"] for r in la] == [r["train_loss"] for r in lb]
+    assert [r["val_loss"] for r in la] == [r["val_loss"] for r in lb]
+    # control: another seed gives other weights after the same number of steps
+    c = train(_cfg(data, seed=1), tmp_path / "c", progress=False)
+    cc = read_checkpoint(c.out / "last.pt")["model"]
+    assert any(not torch.equal(v, cc[k]) for k, v in ca["model"].items() if v.is_floating_point())
+
+
+def test_init_from_rvt_checkpoint_keeps_fusion_fresh(data, tmp_path):
+    r = train(_cfg(data, variant="rvt", steps=1, val_split=None), tmp_path / "rvt", progress=False)
+    rvt = read_checkpoint(r.out / "last.pt")["model"]
+    c = train(_cfg(data, variant="chronofuse", steps=1, lr=1e-12, val_split=None, init=str(r.out / "last.pt")),
+              tmp_path / "cf", stop_at=0, progress=False)
+    cf = read_checkpoint(c.out / "last.pt")["model"]
+    shared = [k for k in cf if k in rvt]
+    assert len(shared) == len(rvt) and any(k.startswith("fusion") for k in cf)
+    enc = [k for k in shared if k.startswith("encoder") and cf[k].is_floating_point()]
+    assert all(torch.allclose(cf[k], rvt[k], atol=1e-9) for k in enc)
+    # fusion BN affine parameters are still zero (fresh init) after a step at a negligible lr
+    assert all(float(cf[k].abs().max()) < 1e-6 for k in cf if k.startswith("fusion") and ".bn.weight" in k)
+
+
+def test_bad_checkpoints_are_input_errors(tmp_path, data):
+    with pytest.raises(InputError, match="not found"):
+        load_checkpoint(tmp_path / "nope.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(InputError, match="corrupt"):
+        load_checkpoint(bad)
+    torch.save({"weights": 1}, tmp_path / "foreign.pt")
+    with pytest.raises(InputError, match="not a chronofuse"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    assert cli_main(["train", "--out", str(tmp_path / "x"), "--resume"]) == 2
+    assert cli_main(["train", "--data", str(data), "--out", str(tmp_path / "y"), "--steps", "0"]) == 2
+    assert cli_main(["train", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "z")]) == 2
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(REPO))
+    return env
+
+
+def test_sigint_checkpoints_and_resumes(data, tmp_path):
+    out = tmp_path / "sig"
+    cmd = [sys.executable, "-m", "chronofuse.cli.train", "--data", str(data), "--steps", "400", "--batch-size", "2",
+           "--seq-len", "2", "--out", str(out), "--log-every", "1", "--val-split", "none", "--threads", "1",
+           "--ckpt-every", "0", "--no-progress"]
+    p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not (out / "log.csv").is_file() or len(read_log(out / "log.csv")) < 1:
+            time.sleep(0.2)
+            assert p.poll() is None, p.communicate()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130, err
+    ck = read_checkpoint(out / "last.pt")
+    assert 1 <= ck["step"] < 400
+
+
+@pytest.mark.slow
+def test_ddp_two_cpu_processes(data, tmp_path):
+    out = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "chronofuse.cli.train", "--data", str(data), "--steps", "3", "--batch-size", "2", "--seq-len", "2",
+           "--out", str(out), "--val-every", "3", "--val-batches", "1", "--log-every", "1", "--threads", "1",
+           "--no-progress"]
+    p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:  # kill the launcher and its workers
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+    assert p.returncode == 0, stderr[-3000:]
+    ck = read_checkpoint(out / "last.pt")
+    assert ck["world_size"] == 2 and len(ck["ranks"]) == 2 and ck["step"] == 3
+    # ranks drew different batches (rank-seeded samplers)
+    assert ck["ranks"][0]["sampler"]["rng_random"] != ck["ranks"][1]["sampler"]["rng_random"]
+    rows = read_log(out / "log.csv")
+    assert [r["step"] for r in rows] == ["1", "2", "3"] and rows[-1]["val_loss"]
+    assert stdout.count("train: step 3") == 1  # only rank 0 reports
