@@ -51,7 +51,8 @@ def test_eval_cli_predictions(dataset, tmp_path, capsys):
         o["t"] -= 40000
         preds[k.split("/")[-1]] = o           # keyed by sequence name (unique)
     pfile = tmp_path / "p.npz"
-    save_predictions(pfile, preds)
+    grid = np.arange(0, DUR, 20000, dtype=np.int64)   # all steps: also those whose target is an empty frame
+    save_predictions(pfile, preds, step_times={k: grid for k in preds})
     out = tmp_path / "res" / "x.json"
     rc = main(["eval", "--data", str(root), "--predictions", str(pfile), "--horizon-ms", D_MS,
                "--skip-first-ms", D_MS, "--out", str(out)])

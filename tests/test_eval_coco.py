@@ -92,7 +92,7 @@ def test_agrees_with_pycocotools(seed):
     names = ("drone", "bird", "insect")
     ref_stats, ref_prec = reference_pycocotools(preds, labels, grids, [0, 1, 2])
     for engine in ("faster", "pycocotools"):
-        res = evaluate_streaming(preds, labels, horizon_us=0, label_times=grids,
+        res = evaluate_streaming(preds, labels, horizon_us=0, label_times=grids, step_times=grids,
                                  config=EvalConfig(class_names=names, engine=engine))
         np.testing.assert_allclose(res["coco_stats"], ref_stats, rtol=0, atol=1e-9)
         assert res["n_images"] == sum(g.size for g in grids.values())
@@ -110,7 +110,7 @@ def test_empty_frames_penalise_false_positives():
     """The full label grid (empty frames included) makes false positives on empty frames count."""
     lab = _boxes([(0, 10, 10, 20, 20, 0, 1, 1.0)])
     pr = _boxes([(0, 10, 10, 20, 20, 0, 0, 0.5), (20000, 50, 50, 20, 20, 0, 0, 0.9)])
-    only_rows = evaluate_streaming(pr, lab, horizon_us=0)
+    only_rows = evaluate_streaming(pr, lab, horizon_us=0, tolerance_us=0)
     full_grid = evaluate_streaming(pr, lab, horizon_us=0, label_times=np.array([0, 20000]))
     assert only_rows["sAP"] == pytest.approx(100.0)
     assert full_grid["n_images"] == 2 and full_grid["sAP"] < 60.0
@@ -119,8 +119,8 @@ def test_empty_frames_penalise_false_positives():
 def test_frames_without_predictions_count():
     lab = _boxes([(0, 10, 10, 20, 20, 0, 1, 1.0), (20000, 10, 10, 20, 20, 0, 1, 1.0)])
     pr = _boxes([(0, 10, 10, 20, 20, 0, 0, 0.5)])
-    res = evaluate_streaming(pr, lab, horizon_us=0)
-    assert res["n_images_without_prediction"] == 1
+    res = evaluate_streaming(pr, lab, horizon_us=0, step_times=np.array([0, 20000]))
+    assert res["n_images_without_prediction"] == 1 and res["n_images"] == 2
     assert res["AR100"] == pytest.approx(50.0)
 
 
@@ -139,6 +139,8 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="runtimes"):
         evaluate_streaming(lab, lab, protocol="streaming")
     with pytest.raises(ValueError, match="class id"):
-        evaluate_streaming(lab, lab, class_names=())
+        evaluate_streaming(lab, lab, horizon_us=0, class_names=())
     with pytest.raises(ValueError, match="engine"):
-        evaluate_streaming(lab, lab, engine="mine")
+        evaluate_streaming(lab, lab, horizon_us=0, engine="mine")
+    with pytest.raises(ValueError, match="no images"):
+        evaluate_streaming(lab, lab, horizon_us=33333)       # no step targets a ground-truth time

@@ -47,8 +47,11 @@ def test_oracle_scores_100_and_stale_oracle_lower():
     assert stale["sAP"] < 70.0
     zero = evaluate_streaming({"a": lab}, {"a": lab}, horizon_us=0)
     assert zero["sAP"] == pytest.approx(100.0)
-    # without skipping, the first two frames (τ < Δ) have no step and count as missed
-    miss = evaluate_streaming({"a": oracle(lab, D)}, {"a": lab}, horizon_us=D)
+    # the first two frames (τ < Δ) are targeted by no step: not evaluated, or missed with images="all"
+    targeted = evaluate_streaming({"a": oracle(lab, D)}, {"a": lab}, horizon_us=D)
+    assert targeted["sAP"] == pytest.approx(100.0) and targeted["n_images"] == 38
+    assert targeted["n_gt_times_untargeted"] == 2
+    miss = evaluate_streaming({"a": oracle(lab, D)}, {"a": lab}, horizon_us=D, images="all")
     assert miss["n_images_without_prediction"] == 2 and miss["sAP"] < 100.0
 
 
@@ -61,7 +64,7 @@ def test_labels_on_another_grid_use_the_tolerance():
     assert exact["sAP"] == pytest.approx(100.0) and exact["n_images_without_prediction"] == 0
     res = evaluate_streaming(pr, lab, horizon_us=40000, skip_first_us=60000)   # 3 ms off: default tolerance 10 ms
     assert res["tolerance_us"] == 10000 and res["sAP"] == pytest.approx(100.0)
-    off = evaluate_streaming(pr, lab, horizon_us=40000, skip_first_us=60000, tolerance_us=2000)
+    off = evaluate_streaming(pr, lab, horizon_us=40000, skip_first_us=60000, tolerance_us=2000, images="all")
     assert off["n_images_without_prediction"] == off["n_images"] and off["sAP"] == 0.0
 
 
@@ -70,13 +73,38 @@ def test_nearest_step_ties_choose_earlier():
     assert nearest_step(steps, np.array([5, 15, 16, 25, 26, -1]), 5).tolist() == [0, 1, 2, 2, -1, 0]
 
 
-def test_unpaired_drop_needs_step_times():
-    lab = moving_labels(n_t=10)
+def test_step_grid_given_or_inferred():
+    """Steps without rows: known from step_times, or from completing the regular grid of the rows."""
+    lab = moving_labels(n_t=12)
     pr = oracle(lab, D)
-    with pytest.raises(ValueError, match="step_times"):
-        pair_fixed_horizon(pr, lab, D, unpaired="drop")
-    p = pair_fixed_horizon(pr, lab, D, unpaired="drop", step_times=np.unique(pr["t"]))
-    assert p.img_time.size == 8 and p.info["n_images_dropped_unpaired"] == 2
+    silent = np.unique(pr["t"])[[3, 4, 7]]                  # the detector output nothing at these steps
+    pr = pr[~np.isin(pr["t"], silent)]
+    grid = np.arange(10, dtype=np.int64) * PERIOD
+    given = pair_fixed_horizon(pr, lab, D, step_times=grid)
+    inferred = pair_fixed_horizon(pr, lab, D)
+    rows_only = pair_fixed_horizon(pr, lab, D, step_times=np.unique(pr["t"]))
+    assert given.img_time.size == inferred.img_time.size == 10 and rows_only.img_time.size == 7
+    assert inferred.info["step_grid"] == {"regular grid completed from rows": 1}
+    assert np.array_equal(given.img_step, inferred.img_step)
+    r = evaluate_streaming(pr, lab, D)
+    assert r["n_images"] == 10 and r["n_images_without_prediction"] == 3 and r["AR100"] == pytest.approx(70.0)
+    with pytest.raises(ValueError, match="not steps"):
+        pair_fixed_horizon(pr, lab, D, step_times=grid[:2])
+    with pytest.raises(ValueError, match="images"):
+        pair_fixed_horizon(pr, lab, D, images="some")
+
+
+def test_dense_steps_pick_the_nearest_step():
+    """Steps 4x denser than labels: each label time gets the step whose t_k + Δ is nearest (ties: earlier)."""
+    lab = moving_labels(n_t=10, period=20000)
+    steps = np.arange(0, 200000, 5000, dtype=np.int64)
+    pr = np.zeros(steps.size, dtype=BBOX_DTYPE)
+    pr["t"], pr["w"], pr["h"], pr["class_confidence"] = steps, 5, 5, 1.0
+    p = pair_fixed_horizon(pr, lab, 33000, step_times=steps)
+    # τ = 40000 ← step 5000 (38000, |2000|) beats 10000 (43000); τ = 60000 ← 25000 (58000) beats 30000 (63000)
+    assert p.img_time.tolist()[:2] == [40000, 60000] and p.img_step.tolist()[:2] == [5000, 25000]
+    q = pair_fixed_horizon(pr, lab, 32500, step_times=steps)   # τ=40000: 5000 → 37500 and 10000 → 42500 tie
+    assert q.img_step.tolist()[0] == 5000
 
 
 def test_filters():

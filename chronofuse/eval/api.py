@@ -23,8 +23,8 @@ class EvalConfig:
     Attributes:
         tolerance_us: time tolerance for grid alignment (fixed protocol); None = half the median spacing of each
             sequence's ground-truth times.
-        unpaired: fixed protocol, images with no step within tolerance: "miss" (kept, no detections) or "drop"
-            (needs `step_times`).
+        images: fixed protocol: "targeted" (default: the ground-truth times some step targets) or "all" (every
+            ground-truth time; those no step targets have no detections). See `chronofuse.eval.pairing`.
         skip_first_us: images with ground-truth time τ < skip_first_us (µs from the sequence start, t = 0) are
             not evaluated (RVT/Prophesee ``skip_ts``).
         min_box_diag, min_box_side: boxes (ground truth and detections) with sqrt(w²+h²) < min_box_diag or
@@ -37,7 +37,7 @@ class EvalConfig:
     """
 
     tolerance_us: int | None = None
-    unpaired: str = "miss"
+    images: str = "targeted"
     skip_first_us: int = 0
     min_box_diag: float = 0.0
     min_box_side: float = 0.0
@@ -114,7 +114,7 @@ def make_pairs(predictions: Any, labels: Any, horizon_us: int = 33333, *, protoc
     cfg = config or EvalConfig()
     if protocol == "fixed":
         pairs = pair_fixed_horizon(predictions, labels, horizon_us, tolerance_us=cfg.tolerance_us,
-                                   label_times=label_times, step_times=step_times, unpaired=cfg.unpaired)
+                                   label_times=label_times, step_times=step_times, images=cfg.images)
     elif protocol == "streaming":
         if runtimes is None:
             raise InputError("the streaming protocol needs runtimes (measured per step or a RuntimeModel)")
@@ -137,7 +137,7 @@ def evaluate_streaming(predictions: Any, labels: Any, horizon_us: int = 33333, *
         protocol: "fixed" (GT at t_k + Δ) or "streaming" (latest output available at each GT time).
         runtimes: streaming only; `chronofuse.eval.streaming.RuntimeModel` or {sequence: per-step µs}.
         label_times: {sequence: all ground-truth frame times (µs)}, so empty frames count (default: label rows' t).
-        step_times: {sequence: all prediction step times (µs)} (default: prediction rows' unique t).
+        step_times: {sequence: all prediction step times (µs)} (default: inferred from the rows, see pairing).
         config / options: `EvalConfig` (keyword options override its fields).
 
     Returns:
@@ -163,7 +163,8 @@ def evaluate_streaming(predictions: Any, labels: Any, horizon_us: int = 33333, *
     out["per_class"] = {names[k]: _pct(res.class_ap(k)) for k in range(len(class_ids))}
     out["per_class_AP50"] = {names[k]: _pct(res.class_ap(k, iou=0.5)) for k in range(len(class_ids))}
     out["n_images"] = int(pairs.img_time.size)
-    out["n_images_without_prediction"] = int((pairs.img_step < 0).sum())
+    out["n_images_without_step"] = int((pairs.img_step < 0).sum())
+    out["n_images_without_prediction"] = int(pairs.img_time.size - np.unique(pairs.dt_img).size)
     out["n_gt"] = int(pairs.gt.size)
     out["n_pred"] = int(pairs.dt.size)
     out["n_sequences"] = len(pairs.sequences)

@@ -3,21 +3,26 @@
 Vocabulary (all times int64 µs):
 
 * a *step* is one prediction time t_k: the observation cutoff of the events the boxes were computed from (the
-  ``t`` field of a prediction row). The step grid of a sequence is `step_times[seq]` when given, else the unique
-  ``t`` of its predictions. Give `step_times` when some steps may output no box: a step without rows is otherwise
-  invisible;
+  ``t`` field of a prediction row). The step grid of a sequence is `step_times[seq]` when given (exact: give it
+  whenever you can, `chronofuse eval --ckpt` does). Otherwise it is inferred from the prediction rows: their
+  unique ``t``, completed to a regular grid when all gaps are multiples of the smallest one (a step whose output
+  was empty has no row; without the completion its ground truth would silently leave the evaluation). Steps
+  before the first or after the last row cannot be inferred: ``info["step_grid"]`` says which rule was used;
 * an *image* is one (sequence, ground-truth time τ) pair. The ground-truth times of a sequence are the unique ``t``
   of its labels, united with `label_times[seq]` when given (pass the full label grid so that frames with no object
   count too: false positives there are then penalised);
 * `tolerance_us` (per sequence, default half the median spacing of its ground-truth times, 0 for a single time)
   absorbs grids that do not line up exactly.
 
-Fixed horizon Δ: image τ is paired with the step t_k nearest to τ − Δ with ``|t_k − (τ − Δ)| ≤ tolerance`` (ties:
-the earlier step). Its detections are that step's rows. An image with no such step: ``unpaired="miss"`` (default)
-keeps it with no detections (all its ground truth is missed); ``unpaired="drop"`` removes it (only allowed with
-explicit `step_times`, since otherwise a step whose output was empty would be dropped too). Several images may
-share a step (coarse steps, wide tolerance); steps paired with no image are not scored (counted in
-``n_pred_unpaired``).
+Fixed horizon Δ (the training-target rule of `chronofuse.data`, seen from the step): step t_k targets the
+ground-truth time τ nearest to t_k + Δ with ``|τ − (t_k + Δ)| ≤ tolerance`` (ties: the earlier τ). When several
+steps target the same τ, the one nearest to it wins (ties: the earlier step). ``images="targeted"`` (default)
+evaluates exactly the targeted ground-truth times, each with its step's rows as detections (a targeted step with
+no rows is an image with no detections: all its ground truth is missed). Ground-truth times no step targets (before
+t_0 + Δ, after the last step, or between steps when steps are sparser than labels) are not evaluated;
+``images="all"`` keeps them as images without detections instead (counted in ``n_images_without_prediction``).
+Steps that target nothing are not scored (their rows are counted in ``n_pred_unpaired``). Δ = 0 gives the
+zero-delay reference.
 
 Streaming (Li et al., "Towards Streaming Perception", mtli/sAP ``det/streaming_eval.py``): a single worker; the
 output of step k is available at ``start_k + runtime_k`` (see `chronofuse.eval.streaming.simulate_worker`); image τ
@@ -201,38 +206,70 @@ def _names(preds: dict[str, np.ndarray], labels: dict[str, np.ndarray]) -> list[
     return sorted(labels)
 
 
+def infer_step_grid(pred_t: np.ndarray) -> tuple[np.ndarray, str]:
+    """Step grid from prediction times (module docstring): (grid, rule)."""
+    u = np.unique(np.asarray(pred_t, dtype=np.int64))
+    if u.size >= 3:
+        d = np.diff(u)
+        m = int(d.min())
+        if m > 0 and np.all(d % m == 0):
+            return u[0] + m * np.arange((u[-1] - u[0]) // m + 1, dtype=np.int64), "regular grid completed from rows"
+    return u, "unique prediction times"
+
+
+def step_grid(name: str, preds: dict[str, np.ndarray], given: dict[str, np.ndarray],
+              rules: dict[str, int]) -> np.ndarray:
+    """The step grid of sequence `name` (given, or inferred), counting the rule used in `rules`."""
+    if name in given:
+        pr = preds.get(name)
+        if pr is not None and pr.size and not np.all(np.isin(np.unique(pr["t"]), given[name])):
+            raise InputError(f"step_times[{name!r}]: predictions at times that are not steps")
+        rules["given"] = rules.get("given", 0) + 1
+        return given[name]
+    pr = preds.get(name)
+    grid, rule = infer_step_grid(pr["t"] if pr is not None else np.zeros(0, np.int64))
+    rules[rule] = rules.get(rule, 0) + 1
+    return grid
+
+
 def pair_fixed_horizon(predictions: Any, labels: Any, horizon_us: int, *, tolerance_us: int | None = None,
-                       label_times: Any = None, step_times: Any = None, unpaired: str = "miss") -> Pairs:
-    """Fixed-horizon pairing: image τ gets the step nearest to τ − Δ (module docstring). Δ = 0: zero delay."""
+                       label_times: Any = None, step_times: Any = None, images: str = "targeted") -> Pairs:
+    """Fixed-horizon pairing: step t_k ↔ ground truth nearest t_k + Δ (module docstring). Δ = 0: zero delay."""
     horizon_us = int(horizon_us)
     if horizon_us < 0:
         raise InputError(f"horizon must be >= 0 µs, got {horizon_us}")
-    if unpaired not in ("miss", "drop"):
-        raise InputError(f"unpaired must be 'miss' or 'drop', got {unpaired!r}")
+    if images not in ("targeted", "all"):
+        raise InputError(f"images must be 'targeted' or 'all', got {images!r}")
     preds = as_sequences(predictions, "predictions")
     labs = as_sequences(labels, "labels")
     names = _names(preds, labs)
     ltimes = as_times(label_times, names, "label_times")
     stimes = as_times(step_times, names, "step_times")
-    if unpaired == "drop" and not stimes:
-        raise InputError("unpaired='drop' needs explicit step_times (a step without boxes is otherwise invisible)")
     if tolerance_us is not None and int(tolerance_us) < 0:
         raise InputError(f"tolerance must be >= 0 µs, got {tolerance_us}")
-    per_seq, tol = [], {}
-    n_dropped = 0
+    per_seq, tol, rules = [], {}, {}
+    n_untargeted = 0
     for name in names:
         taus = ground_truth_times(labs[name], ltimes.get(name))
         tol[name] = default_tolerance(taus) if tolerance_us is None else int(tolerance_us)
-        pr = preds.get(name)
-        steps = stimes.get(name, np.unique(pr["t"]) if pr is not None else np.zeros(0, np.int64))
-        k = nearest_step(steps, taus - horizon_us, tol[name])
-        step = np.where(k >= 0, steps[np.maximum(k, 0)] if steps.size else -1, -1).astype(np.int64)
-        if unpaired == "drop":
-            keep = step >= 0
-            n_dropped += int((~keep).sum())
-            taus, step = taus[keep], step[keep]
-        per_seq.append((taus, step))
-    info = {"protocol": "fixed", "horizon_us": horizon_us, "n_images_dropped_unpaired": n_dropped}
+        steps = step_grid(name, preds, stimes, rules)
+        target = steps + horizon_us
+        j = nearest_step(taus, target, tol[name])          # GT index targeted by each step (ties: earlier τ)
+        ok = np.flatnonzero(j >= 0)
+        dist = np.abs(taus[j[ok]] - target[ok]) if ok.size else np.zeros(0, np.int64)
+        # per targeted τ: the nearest step, ties → the earlier step
+        order = np.lexsort((steps[ok], dist, j[ok]))
+        jj, kk = j[ok][order], ok[order]
+        first = np.r_[True, jj[1:] != jj[:-1]] if jj.size else np.zeros(0, bool)
+        step_of = np.full(taus.size, -1, dtype=np.int64)
+        step_of[jj[first]] = steps[kk[first]]
+        if images == "targeted":
+            keep = step_of >= 0
+            n_untargeted += int((~keep).sum())
+            taus, step_of = taus[keep], step_of[keep]
+        per_seq.append((taus, step_of))
+    info = {"protocol": "fixed", "horizon_us": horizon_us, "images": images,
+            "n_gt_times_untargeted": n_untargeted, "step_grid": rules}
     return _assemble(names, preds, labs, per_seq, tol, info)
 
 
@@ -256,14 +293,17 @@ def pair_streaming(predictions: Any, labels: Any, *, runtimes: Any, label_times:
         runtimes = {SINGLE: runtimes}
     if not isinstance(runtimes, (RuntimeModel, Mapping)):
         raise InputError("runtimes: expected a RuntimeModel or a dict {sequence: per-step runtimes in µs}")
-    per_seq, tol = [], {}
+    per_seq, tol, rules = [], {}, {}
     n_paired = n_in_time = n_missed = n_processed = n_steps = 0
     stale_sum = 0
     for name in names:
         taus = ground_truth_times(labs[name], ltimes.get(name))
         tol[name] = 0
         pr = preds.get(name)
-        steps = stimes.get(name, np.unique(pr["t"]) if pr is not None else np.zeros(0, np.int64))
+        if (not isinstance(runtimes, RuntimeModel) and name not in stimes and name in runtimes and pr is not None
+                and np.asarray(runtimes[name]).size == np.unique(pr["t"]).size):
+            stimes[name] = np.unique(pr["t"])   # measured runtimes given for the rows' own steps
+        steps = step_grid(name, preds, stimes, rules)
         if isinstance(runtimes, RuntimeModel):
             rt = runtimes.draw(sequence_rng(seed, name), steps.size)
         else:
@@ -292,5 +332,6 @@ def pair_streaming(predictions: Any, labels: Any, *, runtimes: Any, label_times:
     info = {"protocol": "streaming", "n_paired_images": n_paired, "n_missed_images": n_missed,
             "in_time": (n_in_time / n_paired) if n_paired else 0.0,
             "mean_staleness_us": (stale_sum / n_paired) if n_paired else float("nan"),
-            "n_steps": n_steps, "n_processed_steps": n_processed, "n_skipped_steps": n_steps - n_processed}
+            "n_steps": n_steps, "n_processed_steps": n_processed, "n_skipped_steps": n_steps - n_processed,
+            "step_grid": rules}
     return _assemble(names, preds, labs, per_seq, tol, info)
