@@ -23,7 +23,7 @@ class DVSConfig:
             C_on and C_off are drawn independently from N(mean, threshold_sigma²) and clamped to ≥ `min_threshold`.
         refractory_us: refractory period after each event (µs, ≥ 0; 0 = off).
         cutoff_hz: photoreceptor low-pass 3 dB cutoff at full-scale luminance (Hz, ≥ 0; 0 = no low-pass).
-            The cutoff scales with intensity (v2e): f_c(I) = cutoff_hz · (I + cutoff_intensity_offset) /
+            The cutoff scales with intensity (v2e): f_c(I) = cutoff_hz · (min(I, 1) + cutoff_intensity_offset) /
             (1 + cutoff_intensity_offset), so dark pixels respond slower.
         leak_rate_hz: mean rate of leak (spurious ON) events of a static pixel (Hz, ≥ 0; 0 = off).
         shot_noise_rate_hz: rate of shot-noise events (ON + OFF together) of a pixel at zero luminance

@@ -8,10 +8,11 @@ The pixel model, term by term (units in brackets; all switchable through `DVSCon
 * **Log response** [log units] — L = log(I + log_eps); with ``linlog_threshold`` = I_th > 0, below I_th the
   response is the tangent line of that curve at I_th (linear in I, v2e-style lin-log for 8-bit inputs).
 * **Photoreceptor low-pass** [Hz] — with ``cutoff_hz`` > 0 the log signal passes a first-order low-pass whose
-  cutoff scales with the new sample's luminance (v2e): f_c = cutoff_hz·(I + a)/(1 + a), a =
+  cutoff scales with the new sample's luminance (v2e): f_c = cutoff_hz·(min(I, 1) + a)/(1 + a), a =
   ``cutoff_intensity_offset``. Per sample the filtered value moves towards the input by α = 1 − exp(−2π f_c Δt),
   the exact step response of the filter for an input held over Δt, so a step reaches 1 − 1/e ≈ 63 % after one
-  time constant 1/(2π f_c) whatever the frame rate. The filter starts at the first frame's value.
+  time constant 1/(2π f_c) whatever the frame rate. The filter starts at the first frame's value. (For float
+  frames α is evaluated as a degree-9 polynomial in I fitted per frame interval to < 1e-6, else exactly.)
 * **Interpolation** (ESIM) — between two consecutive samples at t_prev and t the (filtered) log intensity is
   interpolated linearly, and **every** threshold crossing gets its own timestamp: the crossing time of the level
   ref ± k·C on that line. A ramp of ΔL over Δt from the reference yields ⌊ΔL/C⌋ events at
