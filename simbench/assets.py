@@ -293,15 +293,19 @@ def build_scenery(cfg: BackgroundConfig, light: str, rng: np.random.Generator, v
 
     n = _count(cfg.clouds, rng)
     counts["clouds"] = n
-    for k in range(n):
+    assets.append('<material name="cloud" emission="0.75" specular="0" shininess="0" reflectance="0"/>')
+    for k in range(n):  # a cloud = a cluster of 2-4 soft, emissive ellipsoids far away
         r, a = rng.uniform(180, 420), rng.uniform(-spread * 1.2, spread * 1.2)
-        el = np.deg2rad(rng.uniform(4, 35))
+        el = np.deg2rad(rng.uniform(4, 30))
         x, y, z = r * np.cos(a) * np.cos(el), r * np.sin(a) * np.cos(el), r * np.sin(el)
-        sz = rng.uniform(15, 55)
+        sz = rng.uniform(12, 40)
         c = np.clip(np.array(L["cloud"]) * rng.uniform(0.9, 1.05), 0, 1)
-        world.append(f'<geom name="cloud{k}" type="ellipsoid" size="{_f(sz * 0.5, sz, sz * 0.22)}" '
-                     f'pos="{_f(x, y, z)}" euler="0 0 {np.rad2deg(a):.2f}" rgba="{_rgba(c, 0.85)}" '
-                     f'group="{STATIC_GROUP}"/>')
+        for j in range(int(rng.integers(2, 5))):
+            off = rng.uniform(-1, 1, 3) * np.array([0.3, 1.0, 0.2]) * sz
+            s3 = sz * rng.uniform(0.5, 1.0) * np.array([0.6, 1.0, 0.4])
+            world.append(f'<geom name="cloud{k}_{j}" type="ellipsoid" size="{_f(*s3)}" '
+                         f'pos="{_f(x + off[0], y + off[1], z + off[2])}" euler="0 0 {np.rad2deg(a):.2f}" '
+                         f'material="cloud" rgba="{_rgba(c * 0.6, 1.0)}" group="{STATIC_GROUP}"/>')
     n = _count(cfg.vegetation, rng)
     counts["vegetation"] = n
     for k in range(n):
@@ -338,7 +342,8 @@ def build_scenery(cfg: BackgroundConfig, light: str, rng: np.random.Generator, v
     n = _count(cfg.occluders, rng)
     counts["occluders"] = n
     for k in range(n):
-        x, y = rng.uniform(3, 7), rng.uniform(-0.5, 0.5) * np.tan(np.deg2rad(35)) * 5
+        x = rng.uniform(2, 6)
+        y = rng.uniform(-0.6, 0.6) * np.tan(np.deg2rad(35)) * x
         if rng.random() < 0.5:  # pole
             world.append(f'<geom name="occluder{k}" type="cylinder" size="{_f(rng.uniform(0.05, 0.12), 3)}" '
                          f'pos="{_f(x, y, 3)}" material="bark" group="{STATIC_GROUP}"/>')

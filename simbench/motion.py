@@ -38,15 +38,54 @@ def quat_wxyz(rot: Rotation) -> np.ndarray:
     return q[:, [3, 0, 1, 2]]
 
 
-def frame_from_forward_up(fwd: np.ndarray, up: np.ndarray) -> Rotation:
-    """Rotation whose x axis is `fwd` (projected orthogonal to `up`) and z axis is `up` (both (N, 3))."""
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a, b = np.broadcast_arrays(a, b)
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def mat2quat(M: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices -> (N, 4) unit quaternions w, x, y, z (Shepperd's method, w >= 0)."""
+    M = np.asarray(M, np.float64).reshape(-1, 3, 3)
+    tr = M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2]
+    cand = np.stack([tr, M[:, 0, 0], M[:, 1, 1], M[:, 2, 2]], axis=1)
+    k = np.argmax(cand, axis=1)
+    q = np.empty((len(M), 4))
+    for case in range(4):
+        m = k == case
+        if not m.any():
+            continue
+        A = M[m]
+        if case == 0:
+            s = np.sqrt(1 + tr[m]) * 2
+            q[m] = np.stack([0.25 * s, (A[:, 2, 1] - A[:, 1, 2]) / s, (A[:, 0, 2] - A[:, 2, 0]) / s,
+                             (A[:, 1, 0] - A[:, 0, 1]) / s], axis=1)
+        elif case == 1:
+            s = np.sqrt(1 + A[:, 0, 0] - A[:, 1, 1] - A[:, 2, 2]) * 2
+            q[m] = np.stack([(A[:, 2, 1] - A[:, 1, 2]) / s, 0.25 * s, (A[:, 0, 1] + A[:, 1, 0]) / s,
+                             (A[:, 0, 2] + A[:, 2, 0]) / s], axis=1)
+        elif case == 2:
+            s = np.sqrt(1 + A[:, 1, 1] - A[:, 0, 0] - A[:, 2, 2]) * 2
+            q[m] = np.stack([(A[:, 0, 2] - A[:, 2, 0]) / s, (A[:, 0, 1] + A[:, 1, 0]) / s, 0.25 * s,
+                             (A[:, 1, 2] + A[:, 2, 1]) / s], axis=1)
+        else:
+            s = np.sqrt(1 + A[:, 2, 2] - A[:, 0, 0] - A[:, 1, 1]) * 2
+            q[m] = np.stack([(A[:, 1, 0] - A[:, 0, 1]) / s, (A[:, 0, 2] + A[:, 2, 0]) / s,
+                             (A[:, 1, 2] + A[:, 2, 1]) / s, 0.25 * s], axis=1)
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def frame_from_forward_up(fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Quaternions (N, 4, wxyz) of frames whose x axis is `fwd` (made orthogonal to `up`) and z axis is `up`."""
     z = up / np.linalg.norm(up, axis=-1, keepdims=True)
     x = fwd - np.sum(fwd * z, axis=-1, keepdims=True) * z
     nx = np.linalg.norm(x, axis=-1, keepdims=True)
-    fallback = np.cross(z, np.array([0.0, 1.0, 0.0]))
-    x = np.where(nx > 1e-9, x / np.maximum(nx, 1e-12), fallback / np.linalg.norm(fallback, axis=-1, keepdims=True))
-    y = np.cross(z, x)
-    return Rotation.from_matrix(np.stack([x, y, z], axis=-1))
+    fallback = _cross(z, np.array([0.0, 1.0, 0.0]))
+    fallback /= np.maximum(np.linalg.norm(fallback, axis=-1, keepdims=True), 1e-12)
+    x = np.where(nx > 1e-9, x / np.maximum(nx, 1e-12), fallback)
+    y = _cross(z, x)
+    return mat2quat(np.stack([x, y, z], axis=-1))
 
 
 @dataclass
@@ -97,6 +136,12 @@ class DroneTrajectory(Trajectory):
         amax *= speed_scale
         jmax *= speed_scale
         self.limits = (vmax, amax, jmax)
+        # everything not generated sequentially is drawn first, so a longer horizon keeps the same prefix
+        # hover jitter: 3 sinusoids per axis, amplitude ~ 8 % of the span
+        self.jit_f = rng.uniform(0.4, 2.0, (3, 3))
+        self.jit_a = rng.uniform(0.2, 1.0, (3, 3)) * 0.03 * size_m / np.sqrt(3)
+        self.jit_p = rng.uniform(0, 2 * np.pi, (3, 3))
+        yaw0 = float(rng.uniform(-np.pi, np.pi))
         wps = [sample_waypoint(rng, view, size_m, ang_deg, in_view, 0.5)]
         starts, dwells, moves = [], [], []
         t = float(rng.uniform(0, dwell[1]))  # initial dwell (random phase of the cycle)
@@ -115,12 +160,8 @@ class DroneTrajectory(Trajectory):
         self.move_start = np.array(starts)
         self.move_T = np.array(moves)
         dirs = np.diff(self.wps, axis=0)
-        self.yaw = np.concatenate([[float(rng.uniform(-np.pi, np.pi))], np.arctan2(dirs[:, 1], dirs[:, 0])])
+        self.yaw = np.concatenate([[yaw0], np.arctan2(dirs[:, 1], dirs[:, 0])])
         self.yaw = np.unwrap(self.yaw)
-        # hover jitter: 3 sinusoids per axis, amplitude ~ 8 % of the span
-        self.jit_f = rng.uniform(0.4, 2.0, (3, 3))
-        self.jit_a = rng.uniform(0.2, 1.0, (3, 3)) * 0.03 * size_m / np.sqrt(3)
-        self.jit_p = rng.uniform(0, 2 * np.pi, (3, 3))
 
     def state(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
@@ -147,7 +188,7 @@ class DroneTrajectory(Trajectory):
         yaw = np.where(i >= 0, self.yaw[a_idx] + s * (self.yaw[b_idx] - self.yaw[a_idx]), self.yaw[0])
         fwd = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=-1)
         up = acc + np.array([0.0, 0.0, G])
-        quat = quat_wxyz(frame_from_forward_up(fwd, up))
+        quat = frame_from_forward_up(fwd, up)
         return pos, vel, acc, quat
 
     def describe(self):
@@ -190,7 +231,7 @@ class BSplineTrajectory(Trajectory):
             up = a_lat + np.array([0.0, 0.0, G])
         else:
             up = np.tile([0.0, 0.0, 1.0], (len(pos), 1))
-        quat = quat_wxyz(frame_from_forward_up(vel, up))
+        quat = frame_from_forward_up(vel, up)
         return pos, vel, acc, quat
 
     def describe(self):
@@ -331,9 +372,11 @@ class CameraRig:
             yaw, pitch, roll = c.jitter_deg * j[:, 0], c.pitch_deg + c.jitter_deg * j[:, 1], c.jitter_deg * j[:, 2]
             pos = pos + c.jitter_m * j[:, 3:6]
         elif c.rig == "moving":
-            w = c.platform_speed_mps / max(c.platform_range_m, 1e-6)
-            pos[:, 1] = c.platform_range_m * np.sin(w * t + self.phase[2])
-            pos[:, 0] = 0.3 * c.platform_range_m * np.sin(0.5 * w * t + self.phase[3])
+            # dolly along the view axis between x = -range and x = 0 (peak speed platform_speed_mps), so the
+            # flight volume stays in front of the camera, plus a slow lateral sway of ±15 % of the range
+            w = c.platform_speed_mps / max(0.5 * c.platform_range_m, 1e-6)
+            pos[:, 0] = -0.5 * c.platform_range_m * (1 - np.cos(w * t + self.phase[2]))
+            pos[:, 1] = 0.15 * c.platform_range_m * np.sin(0.5 * w * t + self.phase[3])
             pos[:, 2] += 0.03 * np.sin(2 * np.pi * 1.3 * t + self.phase[4])
             yaw = 6.0 * np.sin(0.3 * w * t + self.phase[5])
             pitch = c.pitch_deg + 1.0 * np.sin(2 * np.pi * 0.4 * t + self.phase[6])

@@ -72,7 +72,8 @@ class CameraConfig:
         pitch_deg: camera pitch (deg, positive = looking up).
         pan_deg, tilt_deg, pan_hz: pan/tilt amplitudes (deg) and pan frequency (Hz; tilt runs at 0.7x).
         jitter_deg, jitter_m: hand-held rotation (deg) and translation (m) jitter amplitudes.
-        platform_speed_mps, platform_range_m: moving-platform peak speed (m/s) and travel half-range (m).
+        platform_speed_mps, platform_range_m: moving-platform peak speed (m/s) and travel range (m) along the
+            view axis (the platform dollies between -range and 0 m and sways sideways by ±15 % of the range).
     """
 
     rig: str = "static"

@@ -334,65 +334,60 @@ class SequenceSource:
         return np.concatenate(parts) if parts else L.boxes_array(0, [])
 
     # ------------------------------------------------------------------------------------------------ sampling
-    def _max_displacement(self, t0: int, t1: int, bg0) -> float:
-        """Max image displacement (px) of key points between t0 and t1 (points in view at either time)."""
+    def _keypoint_uv(self, t_us: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Key points at `t_us`: (uv (N, 2) px, depth (N,) m, camera R, camera c), scratch state."""
         d = self._scratch
-        self._set_state(d, t0, set_rgba=False)
-        R0, c0 = self._cam(d)
-        k0 = self._keypoints(d)
-        self._set_state(d, t1, set_rgba=False)
-        R1, c1 = self._cam(d)
-        k1 = self._keypoints(d)
+        self._set_state(d, t_us, set_rgba=False)
+        R, c = self._cam(d)
+        k = self._keypoints(d)
+        if not len(k):
+            return np.zeros((0, 2)), np.zeros(0), R, c
+        uv, z = self.intr.project((k - c) @ R.T)
+        return uv, z, R, c
+
+    def _inside(self, uv: np.ndarray, margin: float = 2.0) -> np.ndarray:
+        uv = np.nan_to_num(uv, nan=-1e9)
+        return ((uv[:, 0] > -margin) & (uv[:, 0] < self.width + margin) & (uv[:, 1] > -margin)
+                & (uv[:, 1] < self.height + margin))
+
+    def _displacement(self, ref, t1: int, bg) -> float:
+        """Max image displacement (px) of key points between the reference state `ref` and time `t1`."""
+        uv0, z0, _, _ = ref
+        uv1, z1, R1, c1 = self._keypoint_uv(t1)
         best = 0.0
-        if len(k0):
-            uv0, z0 = self.intr.project((k0 - c0) @ R0.T)
-            uv1, z1 = self.intr.project((k1 - c1) @ R1.T)
-            ok = (z0 > 1e-3) & (z1 > 1e-3)
-            m = 2.0
-            inside = lambda uv: ((uv[:, 0] > -m) & (uv[:, 0] < self.width + m) & (uv[:, 1] > -m)  # noqa: E731
-                                 & (uv[:, 1] < self.height + m))
-            ok &= inside(np.nan_to_num(uv0, nan=-1e9)) | inside(np.nan_to_num(uv1, nan=-1e9))
+        if len(uv0):
+            ok = (z0 > 1e-3) & (z1 > 1e-3) & (self._inside(uv0) | self._inside(uv1))
             if ok.any():
                 best = float(np.max(np.linalg.norm(uv1[ok] - uv0[ok], axis=1)))
-        if bg0 is not None:
-            pts, dirs, uv_ref = bg0
+        if bg is not None:
+            pts, dirs, uv_ref = bg
             uvs = []
             if len(pts):
                 uvs.append(self.intr.project((pts - c1) @ R1.T)[0])
             if len(dirs):
                 uvs.append(self.intr.project(dirs @ R1.T)[0])
-            uv1 = np.concatenate(uvs)
-            disp = np.linalg.norm(uv1 - uv_ref, axis=1)
-            disp = np.where(np.isfinite(disp), disp, 1e9)
-            best = max(best, float(disp.max()))
+            disp = np.linalg.norm(np.concatenate(uvs) - uv_ref, axis=1)
+            best = max(best, float(np.max(np.where(np.isfinite(disp), disp, 1e9))))
         return best
 
-    def _background_points(self, t0: int):
-        """Scene points hit by a 12x9 grid of rays at t0 (static scenery only) and directions of sky rays."""
-        d = self._scratch
-        self._set_state(d, t0, set_rgba=False)
-        R, c = self._cam(d)
+    def _background_points(self, ref) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Scenery points hit by a 12x9 grid of camera rays (static geoms only) and directions of sky rays."""
+        _, _, R, c = ref
         us = np.linspace(0.5, self.width - 0.5, 12)
         vs = np.linspace(0.5, self.height - 0.5, 9)
-        uu, vv = np.meshgrid(us, vs)
-        rays_cv = np.stack([(uu.ravel() - self.intr.cx) / self.intr.fx, (vv.ravel() - self.intr.cy) / self.intr.fy,
-                            np.ones(uu.size)], axis=1)
-        rays_w = rays_cv @ R  # R^T applied to row vectors
+        uu, vv = (a.ravel() for a in np.meshgrid(us, vs))
+        rays = np.stack([(uu - self.intr.cx) / self.intr.fx, (vv - self.intr.cy) / self.intr.fy,
+                         np.ones(uu.size)], axis=1) @ R  # camera -> world (R^T on row vectors)
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         group = np.zeros(6, np.uint8)
         group[A.STATIC_GROUP] = 1
-        gid = np.zeros(1, np.int32)
-        hits, dirs, ref_h, ref_d = [], [], [], []
-        for k, v in enumerate(rays_w):
-            vn = v / np.linalg.norm(v)
-            dist = mujoco.mj_ray(self.model, d, c, vn, group, 1, -1, gid)
-            uvk = (float(uu.ravel()[k]), float(vv.ravel()[k]))
-            if dist >= 0:
-                hits.append(c + vn * dist)
-                ref_h.append(uvk)
-            else:
-                dirs.append(vn)
-                ref_d.append(uvk)
-        return (np.array(hits).reshape(-1, 3), np.array(dirs).reshape(-1, 3), np.array(ref_h + ref_d).reshape(-1, 2))
+        n = len(rays)
+        gid = np.zeros(n, np.int32)
+        dist = np.zeros(n, np.float64)
+        mujoco.mj_multiRay(self.model, self._scratch, c, rays.ravel().copy(), group, 1, -1, gid, dist, None, n, 1e4)
+        hit = dist >= 0
+        uv = np.stack([uu, vv], axis=1)
+        return c + rays[hit] * dist[hit, None], rays[~hit], np.concatenate([uv[hit], uv[~hit]])
 
     def sample_times(self, lambda_px: float = 1.0, min_hz: float = 30.0, max_hz: float = 10000.0,
                      flicker_steps: int = 8) -> Iterator[int]:
@@ -415,14 +410,14 @@ class SequenceSource:
         yield 0
         D = self.duration_us
         while t < D:
-            bg = self._background_points(t) if moving_cam else None
+            ref = self._keypoint_uv(t)
+            bg = self._background_points(ref) if moving_cam else None
             dt = min(dt_max, 2 * dt)
             while True:
                 t1 = min(t + dt, D)
-                disp = self._max_displacement(t, t1, bg)
+                disp = self._displacement(ref, t1, bg)
                 if disp <= lam and t1 - t >= 2:
-                    mid = (t + t1) // 2
-                    disp = max(disp, self._max_displacement(t, mid, bg))
+                    disp = max(disp, self._displacement(ref, (t + t1) // 2, bg))
                 if disp <= lam:
                     break
                 if dt <= dt_min:
