@@ -130,28 +130,36 @@ def _emit(D0: float, g: float, dt: float, con: float, coff: float, refr: float, 
 
 
 @njit(cache=True)
-def clean_pass1_f32(vf, prev_old, prev_new, lo, hi, flag):
+def clean_pass1_f32(vf, prev_old, prev_new, lo, hi, check_prev, flag):
     """Clean pixel, pass 1 (vectorised, touches no state): copy the float32 frame into `prev_new` and flag the
-    pixels whose old or new luminance is outside the band (lo, hi) of their reference. Returns True when the
-    frame holds a NaN, inf or negative value (the caller then discards everything)."""
+    pixels whose new luminance (and, with `check_prev`, old luminance) is outside the band (lo, hi) of their
+    reference. Without refractory period a processed pixel always ends inside its band, so the old value needs
+    no check. Returns True when the frame holds a NaN, inf or negative value (the caller then discards all)."""
     n_ok = 0
-    for i in range(vf.size):
-        v = vf[i]
-        pv = prev_old[i]
-        h = hi[i]
-        lw = lo[i]
-        prev_new[i] = v
-        n_ok += (v >= np.float32(0.0)) & (v < np.float32(np.inf))
-        flag[i] = (v >= h) | (v <= lw) | (pv >= h) | (pv <= lw)
+    if check_prev:
+        for i in range(vf.size):
+            v = vf[i]
+            pv = prev_old[i]
+            h = hi[i]
+            lw = lo[i]
+            prev_new[i] = v
+            n_ok += (v >= np.float32(0.0)) & (v < np.float32(np.inf))
+            flag[i] = (v >= h) | (v <= lw) | (pv >= h) | (pv <= lw)
+    else:
+        for i in range(vf.size):
+            v = vf[i]
+            prev_new[i] = v
+            n_ok += (v >= np.float32(0.0)) & (v < np.float32(np.inf))
+            flag[i] = (v >= hi[i]) | (v <= lo[i])
     return n_ok != vf.size
 
 
 @njit(cache=True)
-def clean_pass1_u8(vu, lin_lut, prev_old, prev_new, lo, hi, flag):
+def clean_pass1_u8(vu, lin_lut, prev_old, prev_new, lo, hi, check_prev, flag):
     """As `clean_pass1_f32` for a uint8 frame (luminance = lin_lut[code])."""
     for i in range(vu.size):
         v = lin_lut[vu[i]]
-        pv = prev_old[i]
+        pv = prev_old[i] if check_prev else v
         h = hi[i]
         lw = lo[i]
         prev_new[i] = v

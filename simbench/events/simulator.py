@@ -275,10 +275,14 @@ class EventSimulator:
                                           self._slope, self._con, self._coff, self._lp_mode if use_lp else 0,
                                           self._alpha_poly, self._alpha_k, cfg.cutoff_intensity_offset, t0, t1,
                                           self._flag)
-        elif is_u8:
-            bad = K.clean_pass1_u8(flat, self._lin_lut, self._sig_old, self._sig_new, self._lo, self._hi, self._flag)
         else:
-            bad = K.clean_pass1_f32(flat, self._sig_old, self._sig_new, self._lo, self._hi, self._flag)
+            check_prev = cfg.refractory_us > 0        # only refractory can leave a pixel outside its band
+            if is_u8:
+                bad = K.clean_pass1_u8(flat, self._lin_lut, self._sig_old, self._sig_new, self._lo, self._hi,
+                                       check_prev, self._flag)
+            else:
+                bad = K.clean_pass1_f32(flat, self._sig_old, self._sig_new, self._lo, self._hi, check_prev,
+                                        self._flag)
         if bad:
             self._raise_bad_values(flat)
         return np.flatnonzero(self._flag)
