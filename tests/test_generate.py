@@ -202,7 +202,7 @@ def test_disk_space_check(tmp_path, monkeypatch):
     jobs = plan_jobs(tiny(resolution="320x240", duration_s=10, speeds=[1, 4]))
     est = dsk.estimate_bytes(jobs)
     slow, fast = dsk.estimate_job_bytes(jobs[0]), dsk.estimate_job_bytes(jobs[1])
-    assert est == sum(dsk.estimate_job_bytes(j) for j in jobs) and fast > 3 * slow > 0
+    assert est == sum(dsk.estimate_job_bytes(j) for j in jobs) and fast > slow > 0
 
 
 def test_progress_bar_reports_rate(tmp_path, capsys):

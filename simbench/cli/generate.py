@@ -19,7 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resolution", default="320x240", help="sensor size WxH in px (default: 320x240)")
     p.add_argument("--seed", type=int, default=0, help="dataset seed (default: 0)")
     p.add_argument("--out", required=True, help="output folder (resumed if it holds the same config)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="parallel jobs: worker processes, or the CPUs of a local Ray instance (default: 1)")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run jobs as Ray tasks: on the cluster at ADDRESS (e.g. auto, ray://host:10001), or on a "
                         "local instance with --workers CPUs when ADDRESS is omitted; OUT must be on shared storage")

@@ -63,7 +63,7 @@ def run_ray(jobs: Sequence[SequenceJob], out_root: str, source_factory: str | No
         if address:
             ray.init(address=address, **kwargs)
         else:
-            ray.init(num_cpus=workers or None, **kwargs)
+            ray.init(num_cpus=max(1, int(workers or 1)), **kwargs)
         started = True
     try:
         task = ray.remote(num_cpus=1, max_retries=2)(run_job)

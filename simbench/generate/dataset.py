@@ -173,7 +173,8 @@ def generate_dataset(config: GenerateConfig, out: str | Path, workers: int = 1, 
     """Generate (or resume) the dataset of `config` under `out`. Returns the ``dataset.json`` record.
 
     Args:
-        workers: processes (``> 1``: spawn pool; with Ray and no address: local ``num_cpus``).
+        workers: parallel jobs: ``> 1`` → spawn process pool; with Ray and no address → the local instance's
+            ``num_cpus`` (ignored for an existing cluster, which uses all its CPUs).
         use_ray, ray_address: run jobs as Ray tasks on the cluster at `ray_address` (None/"" → local instance).
         progress: show a tqdm bar (sequences done, simulated s per wall s, ETA).
         source_factory: test hook ``"module:function"`` replacing the MuJoCo source (see `pipeline`).
@@ -199,8 +200,7 @@ def generate_dataset(config: GenerateConfig, out: str | Path, workers: int = 1, 
         # longest jobs first (higher speed → more renders) for better load balance; output does not depend on it
         order = sorted(todo, key=lambda j: (-j.speed, j.index))
         if use_ray:
-            results: Iterator[dict[str, Any]] = run_ray(order, str(out), source_factory, ray_address,
-                                                        workers if workers > 1 else None)
+            results: Iterator[dict[str, Any]] = run_ray(order, str(out), source_factory, ray_address, workers)
         elif workers > 1:
             results = run_pool(order, str(out), source_factory, workers)
         else:

@@ -2,7 +2,7 @@
 
 The estimate uses an event rate per pixel and per second that grows linearly with the speed, Blosc-compressed
 bytes per event, and the size of the labels and optional frames. Constants were measured on the default recipe
-(``mixed``, 320×240, realistic DVS; see the README) and padded by `SAFETY`: they are an upper-bound guess, not a
+(``mixed``, 320×240, realistic DVS) and padded by `SAFETY`: they are an upper-bound guess, not a
 prediction of the exact size.
 """
 
@@ -15,10 +15,13 @@ from typing import Sequence
 from chronofuse.errors import InputError
 from simbench.generate.plan import SequenceJob
 
-#: events per pixel per second at speed 1 (grows ∝ speed); generous vs. the measured rates
-EVENTS_PER_PX_S = 2.0
-#: compressed bytes per event in events.h5 (t i8 + x,y u2 + p u1 = 13 raw; Blosc lz4 + shuffle)
-BYTES_PER_EVENT = 6.0
+#: events per pixel per second: BASE + PER_SPEED·k. Measured (benchmarks/bench_generate.py, mixed, seed 0,
+#: 320×240, realistic DVS, 0.5 s per speed): 1.59 / 1.80 / 1.97 ev/px/s at k = 1 / 2 / 3 — padded generously,
+#: since other scenes, seeds and camera rigs can produce more
+EVENTS_PER_PX_S_BASE = 2.0
+EVENTS_PER_PX_S_PER_SPEED = 0.5
+#: compressed bytes per event in events.h5 (13 raw; measured ≈ 4.7 with Blosc lz4 + shuffle)
+BYTES_PER_EVENT = 5.0
 #: compressed bytes per RGB pixel in frames.h5
 BYTES_PER_RGB_PX = 1.5
 #: bytes per box (labels.npy), boxes per label time (upper guess)
@@ -32,7 +35,8 @@ def estimate_job_bytes(job: SequenceJob) -> int:
     c = job.config
     px = int(c["width"]) * int(c["height"])
     dur_s = int(c["duration_us"]) / 1e6
-    ev = EVENTS_PER_PX_S * px * dur_s * max(job.speed, 1.0) * BYTES_PER_EVENT
+    rate = EVENTS_PER_PX_S_BASE + EVENTS_PER_PX_S_PER_SPEED * job.speed
+    ev = rate * px * dur_s * BYTES_PER_EVENT
     lab = BYTES_PER_BOX * BOXES_PER_LABEL * float(c["label_hz"]) * dur_s
     frames = px * 3 * BYTES_PER_RGB_PX * float(c["frames_hz"]) * dur_s if c["frames"] else 0.0
     return int(SAFETY * (ev + lab + frames) + 64 * 1024)
