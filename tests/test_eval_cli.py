@@ -68,6 +68,13 @@ def test_eval_cli_predictions(dataset, tmp_path, capsys):
         rc = main(["eval", "--data", str(root), "--predictions", str(stale_file), "--horizon-ms", D_MS,
                    "--skip-first-ms", "80", "--baseline", base, "--out", str(tmp_path / f"{base}.json")])
         assert rc == 0
+    (tmp_path / "kf.json").write_text(json.dumps({"meas_std": 0.03, "accel_std": 10.0}))
+    assert main(["eval", "--data", str(root), "--predictions", str(stale_file), "--horizon-ms", D_MS,
+                 "--baseline", "kalman", "--kalman-config", str(tmp_path / "kf.json"),
+                 "--out", str(tmp_path / "kf_res.json")]) == 0
+    (tmp_path / "kf_bad.json").write_text(json.dumps({"nope": 1}))
+    assert main(["eval", "--data", str(root), "--predictions", str(stale_file), "--baseline", "kalman",
+                 "--kalman-config", str(tmp_path / "kf_bad.json"), "--out", str(tmp_path / "kf_res.json")]) == 2
     sap = {b: json.loads((tmp_path / f"{b}.json").read_text())["sAP"] for b in ("none", "cv", "kalman")}
     assert sap["cv"] > sap["none"] + 10 and sap["kalman"] > sap["none"] + 10
     # streaming with a drawn runtime distribution, deterministic

@@ -225,6 +225,10 @@ def test_motion_groups():
     assert g[0]["displacement_max"] <= g[1]["displacement_min"] <= g[1]["displacement_max"] <= g[2]["displacement_min"]
     stale = evaluate_streaming(lab, lab, D, skip_first_us=D, motion_groups=3)["motion_groups"]["groups"]
     assert stale[0]["sAP"] > stale[2]["sAP"] + 20
+    # streaming protocol: Δ = 33333 is 1 µs off the label grid; motion uses half the label spacing as tolerance
+    st = evaluate_streaming(lab, lab, 33333, protocol="streaming", runtimes=RuntimeModel("constant", 10000.0),
+                            motion_groups=3)["motion_groups"]
+    assert sum(x["n_gt"] for x in st["groups"]) == lab.size - 2 * 9
 
 
 def test_recovery_fraction():

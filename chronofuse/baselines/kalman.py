@@ -14,8 +14,8 @@ consistency; IoU ≥ `iou_threshold`; Hungarian); update matched tracks; an unma
 `birth_score`) starts a track (birth); a track unmatched for more than `max_age` consecutive steps is deleted
 (death). Output: every detection of step k, replaced by its track's posterior box extrapolated by Δ
 (``[cx, cy, w, h] + v·Δ``), with ``t = t_k``, its class and score, and ``track_id`` = the tracker's id. Detections
-below `birth_score` without a track are output unchanged. Defaults were chosen on synthetic validation sequences with
-`tune_kalman`; rerun it on your detector's validation predictions.
+below `birth_score` without a track are output unchanged. The defaults are generic starting values, not tuned on
+this project's data: tune them on your detector's validation predictions with `tune_kalman` (grid search of sAP).
 """
 
 from __future__ import annotations

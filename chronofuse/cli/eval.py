@@ -37,13 +37,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     e.add_argument("--seed", type=int, default=0, help="seed of drawn runtimes (default 0)")
     e.add_argument("--baseline", choices=["none", "cv", "kalman"], default="none",
                    help="extrapolate the detector outputs by Δ (default none)")
+    e.add_argument("--kalman-config", metavar="FILE.json", help="KalmanConfig fields as JSON (e.g. from tune_kalman)")
     e.add_argument("--tolerance-ms", type=str, default=None, help="time tolerance (default half the label period)")
+    e.add_argument("--images", choices=["targeted", "all"], default="targeted",
+                   help="fixed protocol: evaluate the ground-truth times some step targets (default), or all of "
+                        "them (untargeted ones count as missed)")
     e.add_argument("--skip-first-ms", type=str, default="0", help="ignore ground truth before this time (default 0)")
     e.add_argument("--min-box-diag", type=float, default=0.0, help="drop boxes with diagonal < this px (default 0)")
     e.add_argument("--min-box-side", type=float, default=0.0, help="drop boxes with a side < this px (default 0)")
     e.add_argument("--motion-groups", type=int, default=3, help="motion groups (0 = off; default 3)")
     e.add_argument("--engine", choices=["faster", "pycocotools"], default="faster", help="COCO engine")
     p.add_argument("--out", required=True, metavar="FILE.json", help="results JSON")
+
+
+def _kalman_config(path: str):
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    from chronofuse.baselines import KalmanConfig
+    from chronofuse.errors import InputError
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: Kalman config not found")
+    try:
+        d = json.loads(p.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{p}: invalid JSON ({exc})") from None
+    known = {f.name for f in dataclasses.fields(KalmanConfig)}
+    if not isinstance(d, dict) or set(d) - known:
+        raise InputError(f"{p}: expected an object with fields among {sorted(known)}")
+    return KalmanConfig(**d)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -85,10 +109,13 @@ def run(args: argparse.Namespace) -> int:
         if missing:
             raise InputError(f"--runtime measured: no measured runtimes for sequence {missing[0]!r} "
                              "(use --ckpt, or a predictions file with runtime_us/<seq>)")
+    if args.kalman_config is not None and args.baseline != "kalman":
+        raise InputError("--kalman-config needs --baseline kalman")
     if args.baseline != "none":
-        preds = extrapolate(preds, horizon, method=args.baseline, step_times=steps or None)
+        bcfg = _kalman_config(args.kalman_config) if args.kalman_config else None
+        preds = extrapolate(preds, horizon, method=args.baseline, config=bcfg, step_times=steps or None)
     cfg = EvalConfig(tolerance_us=None if args.tolerance_ms is None else ms_to_us(args.tolerance_ms),
-                     skip_first_us=ms_to_us(args.skip_first_ms), min_box_diag=args.min_box_diag,
+                     images=args.images, skip_first_us=ms_to_us(args.skip_first_ms), min_box_diag=args.min_box_diag,
                      min_box_side=args.min_box_side, class_names=gt.class_names, engine=args.engine,
                      motion_groups=args.motion_groups, seed=args.seed)
     res = evaluate_streaming(preds, gt.labels, horizon, protocol=args.protocol,

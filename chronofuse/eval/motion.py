@@ -4,8 +4,8 @@ Displacement of a ground-truth box b at time τ (track id i, sequence s) over Δ
 
     d = ‖c(b) − c(b′)‖₂ / sqrt(w(b)·h(b))
 
-where b′ is the box of the same track i in the same sequence at the ground-truth time nearest to τ − Δ (within
-the pairing tolerance), c = box centre and sqrt(w·h) the box scale at τ (px / px, dimensionless; w·h floored at
+where b′ is the box of the same track i in the same sequence at the label time nearest to τ − Δ (within half the
+median label spacing of that sequence, independent of the pairing tolerance), c = box centre and sqrt(w·h) the box scale at τ (px / px, dimensionless; w·h floored at
 1e-12). Boxes whose track has no box at τ − Δ (new objects, or τ − Δ before the first label) have no displacement
 and belong to no group.
 
@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from chronofuse.eval.coco import build_coco_datasets, run_cocoeval
-from chronofuse.eval.pairing import Pairs, nearest_step
+from chronofuse.eval.pairing import Pairs, default_tolerance, nearest_step
 
 GROUP_NAMES3 = ("slow", "medium", "fast")
 
@@ -43,7 +43,7 @@ def displacements(pairs: Pairs, labels: dict[str, np.ndarray], motion_horizon_us
         times = np.unique(lab["t"])
         g = pairs.gt[sel]
         target = g["t"] - int(motion_horizon_us)
-        k = nearest_step(times, target, pairs.tolerance_us.get(name, 0))
+        k = nearest_step(times, target, default_tolerance(times))
         # label rows keyed by (track, time index)
         lab_k = np.searchsorted(times, lab["t"])
         n_t = np.int64(times.size + 1)
