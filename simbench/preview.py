@@ -57,7 +57,7 @@ def render_preview(seq_path: str | Path, out: str | Path, fps: float = 30.0, win
         window = int(round(window_ms * 1000)) if window_ms else int(round(step))
         t0 = int(round(start_s * 1e6))
         t_end = seq.duration_us if duration_s is None else min(seq.duration_us, t0 + int(round(duration_s * 1e6)))
-        n = max(int((t_end - t0) // step), 0)
+        n = max(int(np.floor((t_end - t0) / step + 1e-6)), 0)
         if n == 0:
             raise InputError(f"{seq_path}: nothing to preview between {t0} and {t_end} µs")
         out.parent.mkdir(parents=True, exist_ok=True)

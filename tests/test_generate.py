@@ -219,3 +219,30 @@ def test_events_readable_via_reader(tmp_path):
         ev = r.read_all()
         assert r.duration_us == 200_000
     assert set(np.unique(ev["p"]).tolist()) <= {0, 1} and ev["x"].max() < 40 and ev["y"].max() < 32
+
+
+def test_sigint_keeps_complete_and_cleans_partial(tmp_path):
+    out = tmp_path / "ds"
+    cfg = dict(speeds=[1], sequences=3, duration_s=0.4)
+    script = (f"import sys; sys.path.insert(0, {str(TESTS)!r}); import test_generate as T; "
+              f"from simbench.generate import generate_dataset; "
+              f"generate_dataset(T.tiny(**{cfg!r}), {str(out)!r}, "
+              f"source_factory='test_generate_fake:slow_fake_source', progress=False)")
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=TESTS, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and proc.poll() is None:
+            if out.exists() and find_sequences(out) and list(out.rglob(".tmp-*")):
+                break  # one complete, the next in progress
+            time.sleep(0.01)
+        assert proc.poll() is None, "generator finished before it could be interrupted"
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) != 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    done = find_sequences(out)
+    assert 1 <= len(done) < 3
+    assert not list(out.rglob(".tmp-*"))  # the interrupted sequence's temporary folder was removed
+    for d in done:
+        assert load_labels(d / "labels.npy").size > 0

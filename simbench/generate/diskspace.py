@@ -22,7 +22,7 @@ EVENTS_PER_PX_S_BASE = 2.0
 EVENTS_PER_PX_S_PER_SPEED = 0.5
 #: compressed bytes per event in events.h5 (13 raw; measured ≈ 4.7 with Blosc lz4 + shuffle)
 BYTES_PER_EVENT = 5.0
-#: compressed bytes per RGB pixel in frames.h5
+#: compressed bytes per RGB pixel (3 channels) in frames.h5 (measured ≈ 0.7 at 320×240)
 BYTES_PER_RGB_PX = 1.5
 #: bytes per box (labels.npy), boxes per label time (upper guess)
 BYTES_PER_BOX, BOXES_PER_LABEL = 40, 8
@@ -38,7 +38,7 @@ def estimate_job_bytes(job: SequenceJob) -> int:
     rate = EVENTS_PER_PX_S_BASE + EVENTS_PER_PX_S_PER_SPEED * job.speed
     ev = rate * px * dur_s * BYTES_PER_EVENT
     lab = BYTES_PER_BOX * BOXES_PER_LABEL * float(c["label_hz"]) * dur_s
-    frames = px * 3 * BYTES_PER_RGB_PX * float(c["frames_hz"]) * dur_s if c["frames"] else 0.0
+    frames = px * BYTES_PER_RGB_PX * float(c["frames_hz"]) * dur_s if c["frames"] else 0.0
     return int(SAFETY * (ev + lab + frames) + 64 * 1024)
 
 
