@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from chronofuse.datasets.base import Sequence
 from chronofuse.errors import InputError
 from chronofuse.io import EventsReader, load_labels
@@ -43,3 +45,22 @@ def find_sequences(root: Path) -> list[Path]:
         return [root]
     return sorted(p.parent for p in root.rglob("events.h5") if (p.parent / "labels.npy").is_file()
                   and not p.parent.name.startswith(".tmp"))
+
+
+def label_grid(duration_us: int, label_hz: float) -> np.ndarray:
+    """The label time grid (int64 µs) of a simbench sequence: round(i·1e6/label_hz) over [0, duration_us).
+
+    Every grid time is a ground-truth frame, with or without boxes, so empty frames count in evaluation."""
+    if not label_hz > 0:
+        raise InputError(f"label_hz must be > 0, got {label_hz}")
+    n = int(np.ceil(int(duration_us) * float(label_hz) / 1e6 - 1e-9))
+    t = np.round(np.arange(n) * 1e6 / float(label_hz)).astype(np.int64)
+    return t[t < int(duration_us)]
+
+
+def sequence_label_times(seq: Sequence) -> np.ndarray:
+    """Ground-truth frame times of a simbench sequence (from ``meta.json``'s label_hz), or its label rows' times."""
+    hz = seq.meta.get("label_hz")
+    if hz:
+        return label_grid(seq.duration_us, float(hz))
+    return np.unique(seq.labels["t"])

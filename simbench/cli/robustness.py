@@ -1,0 +1,42 @@
+"""`simbench robustness`: the paper's motion-speed study (sAP at Δ for 1×–4× motion)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--speeds", type=float, nargs="+", default=[1.0, 2.0, 3.0, 4.0], metavar="K",
+                   help="test speed multipliers (default: 1 2 3 4)")
+    p.add_argument("--scene", default=None, help="scene name (default: the preset's, mixed)")
+    p.add_argument("--preset", default="quick", choices=["quick", "full", "toy"],
+                   help="quick: evaluate shipped checkpoints (default); full: generate + train + evaluate; toy: tests")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--train", action="store_true", help="train every model from scratch (full/toy presets)")
+    g.add_argument("--checkpoints", type=Path, default=None,
+                   help="folder of checkpoints to evaluate (default: results/robustness/checkpoints)")
+    p.add_argument("--out", type=Path, default=Path("results/robustness"), help="output folder")
+    p.add_argument("--data-root", type=Path, default=Path("data/robustness"),
+                   help="where generated datasets, training runs and cached predictions live")
+    p.add_argument("--workers", type=int, default=None, help="generation processes (default: the preset's)")
+    p.add_argument("--steps", type=int, default=None, help="override the training steps of the preset")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from chronofuse.errors import InputError
+    from simbench.study import get_preset, run_study
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.steps is not None and args.steps < 1:
+        raise InputError(f"--steps must be >= 1, got {args.steps}")
+    preset = get_preset(args.preset, scene=args.scene, workers=args.workers, steps=args.steps)
+    if args.train and args.preset == "quick":
+        preset = get_preset("full", scene=args.scene, workers=args.workers, steps=args.steps)
+    command = (f"simbench robustness --speeds {' '.join(f'{k:g}' for k in args.speeds)} --preset {preset.name}"
+               + (" --train" if args.train else "") + (f" --steps {args.steps}" if args.steps else ""))
+    run_study(preset, args.speeds, args.out, train=args.train, checkpoints=args.checkpoints, data_root=args.data_root,
+              progress=not args.no_progress, command=command)
+    return 0

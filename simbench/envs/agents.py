@@ -1,0 +1,201 @@
+"""Agents for the simbench environments: a proportional-navigation pursuer and detector adapters.
+
+Pursuer (`PNAgent`, for `simbench/Intercept-v0`), from the detections *available* in the observation:
+
+1. bearing: the highest-score box's centre (u, v) → OpenCV ray ((u − cx)/fx, (v − cy)/fy, 1) → world direction
+   through the camera pose at the time the boxes describe (``det_cam_orientation``);
+2. range: from the box size and the known target size (bounding-sphere radius r, ``info["target_radius_m"]``):
+   d = r / sin(atan(max(w, h) / 2 / f)) (the inverse of the oracle's sphere projection; a tight box of a learned
+   detector is smaller than the sphere, so its ranges come out long);
+3. target position estimate p̂ = camera position then + d · direction; line of sight from the interceptor now
+   u = (p̂ − p) / |p̂ − p|, its rate u̇ by a finite difference over the step;
+4. command a = N · V_c · u̇ + k_c · (V_des − v·u) · u (N = 3; V_c = max(v·u, 1 m/s) closing speed; the second
+   term accelerates along the line of sight to `v_des_mps`, since pure PN only turns), scaled by a_max and
+   clipped to norm 1. Without any detection yet: zero command; when detections stop it keeps the last p̂.
+
+Detectors (the `Detector` protocol of `simbench.envs.intercept`): `GroundTruthDetector` (oracles, re-exported),
+`ModelDetector` (an RVT / ChronoFuse checkpoint from `chronofuse train`), `KalmanDetector` (wraps another detector
+and extrapolates its boxes by Δ with `chronofuse.baselines.KalmanExtrapolator`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from chronofuse.errors import InputError
+from chronofuse.io import BBOX_DTYPE
+from simbench.envs.intercept import GroundTruthDetector
+from simbench.envs.intercept_world import RIG_TO_CV, range_from_box, rot_from_wxyz
+
+DELTA_US = 33333
+
+
+def boxes_to_action(boxes: np.ndarray, max_boxes: int) -> dict:
+    """`StreamingDetection-v0` action dict from `BBOX_DTYPE` boxes (highest scores first, at most K)."""
+    K = int(max_boxes)
+    order = np.argsort(-boxes["class_confidence"], kind="stable")[:K] if boxes.size else np.zeros(0, np.int64)
+    b = boxes[order]
+    n = int(b.size)
+    out = {"boxes": np.zeros((K, 4), np.float32), "scores": np.zeros(K, np.float32),
+           "classes": np.zeros(K, np.int64), "count": n}
+    if n:
+        out["boxes"][:n] = np.stack([b["x"], b["y"], b["w"], b["h"]], 1)
+        out["scores"][:n] = np.clip(b["class_confidence"], 0, 1)
+        out["classes"][:n] = b["class_id"]
+    return out
+
+
+class PNAgent:
+    """Proportional navigation (module docstring) for `simbench/Intercept-v0`.
+
+    Args:
+        N: navigation constant (default 3). v_des_mps: desired speed along the line of sight (m/s).
+        k_close: gain (1/s) of the along-line-of-sight speed term.
+    Call ``reset(info)`` with the env's reset info (intrinsics, target radius, a_max), then ``act(obs)``.
+    """
+
+    def __init__(self, N: float = 3.0, v_des_mps: float = 15.0, k_close: float = 4.0):
+        if N <= 0 or v_des_mps <= 0 or k_close <= 0:
+            raise InputError("PN: N, v_des_mps and k_close must be > 0")
+        self.N, self.v_des, self.k_close = float(N), float(v_des_mps), float(k_close)
+        self.reset({})
+
+    def reset(self, info: dict) -> None:
+        intr = info.get("intrinsics", {})
+        self.f = (float(intr.get("fx", 1.0)), float(intr.get("fy", 1.0)), float(intr.get("cx", 0.0)),
+                  float(intr.get("cy", 0.0)))
+        self.radius = float(info.get("target_radius_m", 0.15))
+        self.a_max = float(info.get("a_max_mps2", 30.0))
+        self.p_hat: np.ndarray | None = None
+        self.u_prev: np.ndarray | None = None
+        self.t_prev: int | None = None
+
+    def estimate(self, obs: dict) -> np.ndarray | None:
+        """World position estimate of the target from the observation's best box (None without a box)."""
+        if int(obs["det_count"]) < 1:
+            return None
+        x, y, w, h = (float(v) for v in obs["det_boxes"][0])
+        fx, fy, cx, cy = self.f
+        ray_cv = np.array([(x + w / 2 - cx) / fx, (y + h / 2 - cy) / fy, 1.0])
+        ray_w = rot_from_wxyz(obs["det_cam_orientation"]).apply(RIG_TO_CV.T @ ray_cv)
+        ray_w /= np.linalg.norm(ray_w)
+        d = range_from_box(w, h, self.radius, fx)
+        return np.asarray(obs["det_cam_position"], np.float64) + d * ray_w
+
+    def act(self, obs: dict) -> np.ndarray:
+        est = self.estimate(obs)
+        if est is not None:
+            self.p_hat = est
+        t = int(obs["t_us"][0])
+        if self.p_hat is None:
+            return np.zeros(3, np.float32)
+        p = np.asarray(obs["position"], np.float64)
+        v = np.asarray(obs["velocity"], np.float64)
+        los = self.p_hat - p
+        n = float(np.linalg.norm(los))
+        u = los / n if n > 1e-6 else (self.u_prev if self.u_prev is not None else np.array([1.0, 0, 0]))
+        udot = np.zeros(3)
+        if self.u_prev is not None and self.t_prev is not None and t > self.t_prev:
+            udot = (u - self.u_prev) / ((t - self.t_prev) * 1e-6)
+        self.u_prev, self.t_prev = u, t
+        vc = max(float(v @ u), 1.0)
+        a = self.N * vc * udot + self.k_close * (self.v_des - float(v @ u)) * u
+        a = a / self.a_max
+        m = float(np.linalg.norm(a))
+        return (a / m if m > 1 else a).astype(np.float32)
+
+
+class ModelDetector:
+    """A trained RVT / ChronoFuse checkpoint (``chronofuse train``) as an `InterceptEnv` detector.
+
+    Args:
+        checkpoint: path of ``last.pt`` / ``best.pt`` (`chronofuse.inference.load_checkpoint`).
+        latency_us: time until its output is available (default Δ = 33333 µs).
+        horizon_us: the time its boxes describe relative to t_k: 0 for RVT (trained on Y(t_k)), Δ for ChronoFuse
+            (trained on Y(t_k + Δ)); default: Δ if the checkpoint's variant starts with "chronofuse", else 0.
+        conf_threshold, nms_threshold: post-processing; device: torch device.
+    The model runs on the env's (20, H, W) histograms one step at a time, keeping its recurrent state.
+    """
+
+    def __init__(self, checkpoint: str | Path, latency_us: int = DELTA_US, horizon_us: int | None = None,
+                 conf_threshold: float = 0.1, nms_threshold: float = 0.45, device: str = "cpu"):
+        import torch
+
+        from chronofuse.inference import load_checkpoint
+
+        self.model, self.train_cfg = load_checkpoint(checkpoint, map_location=device)
+        variant = str(getattr(self.train_cfg, "variant", "rvt"))
+        self.variant = variant
+        self.latency_us = int(latency_us)
+        self.horizon_us = int(horizon_us if horizon_us is not None else
+                              (DELTA_US if variant.startswith("chronofuse") else 0))
+        if self.horizon_us > self.latency_us:
+            raise InputError("ModelDetector: horizon_us > latency_us would describe the future at availability")
+        self.conf, self.nms = float(conf_threshold), float(nms_threshold)
+        self.device = torch.device(device)
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = None
+        self.first = True
+
+    def __call__(self, hist: np.ndarray, t_us: int, ground_truth: Callable[[int], np.ndarray]) -> np.ndarray:
+        import torch
+
+        from chronofuse.inference import detections_to_boxes
+
+        H, W = hist.shape[1:]
+        with torch.no_grad():
+            x = torch.from_numpy(np.ascontiguousarray(hist)).to(self.device).float()[None]
+            out, self.state = self.model(x, self.state, torch.tensor([self.first], device=self.device))
+            det = self.model.postprocess(out, conf_threshold=self.conf, nms_threshold=self.nms)[0]
+        self.first = False
+        return detections_to_boxes(det.cpu().numpy(), int(t_us), H, W)
+
+
+class KalmanDetector:
+    """Wrap a detector and extrapolate its boxes by `horizon_us` with a Kalman tracker (chronofuse.baselines).
+
+    The wrapped detector's latency is kept; its boxes describe t_k + its horizon + `horizon_us`.
+    """
+
+    def __init__(self, inner, horizon_us: int = DELTA_US, config=None):
+        from chronofuse.baselines import KalmanExtrapolator
+
+        self.inner = inner
+        self.kf = KalmanExtrapolator(config)
+        self.latency_us = int(inner.latency_us)
+        self.horizon_us = int(inner.horizon_us) + int(horizon_us)
+        self._dh = int(horizon_us)
+        if self.horizon_us > self.latency_us:
+            raise InputError("KalmanDetector: extrapolating past the availability time is not causal here")
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.kf.reset()
+
+    def __call__(self, hist, t_us, ground_truth):
+        det = np.asarray(self.inner(hist, t_us, ground_truth))
+        return self.kf.step(int(t_us), det, self._dh) if det.dtype == BBOX_DTYPE else det
+
+
+def run_episode(env, agent: PNAgent, seed: int | None = None, options: dict | None = None) -> dict:
+    """One `Intercept-v0` episode with `agent`; returns the final info (+ ``steps``, ``return``)."""
+    obs, info = env.reset(seed=seed, options=options)
+    agent.reset(info)
+    ret, steps = 0.0, 0
+    while True:
+        obs, r, term, trunc, info = env.step(agent.act(obs))
+        ret += r
+        steps += 1
+        if term or trunc:
+            break
+    out = dict(info)
+    out.update(steps=steps, ret=ret)
+    return out
+
+
+__all__ = ["GroundTruthDetector", "KalmanDetector", "ModelDetector", "PNAgent", "boxes_to_action", "run_episode"]

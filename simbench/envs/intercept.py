@@ -1,0 +1,385 @@
+"""`simbench/Intercept-v0`: catch a flying target with an interceptor drone that sees it through an event camera."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from collections import deque  # noqa: E402
+from typing import Any, Callable, Protocol  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+from gymnasium import spaces  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from chronofuse.errors import InputError  # noqa: E402
+from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE  # noqa: E402
+from chronofuse.representations import stacked_histogram  # noqa: E402
+from simbench.envs import intercept_world as W  # noqa: E402
+from simbench.envs.streaming_detection import dvs_config, draw_boxes  # noqa: E402
+
+STRIDE_US = 33333
+_POS_LIM = 1.0e4
+
+
+class Detector(Protocol):
+    """A pluggable detector of `InterceptEnv` (see `simbench.envs.agents` for the oracle and learned ones).
+
+    Attributes:
+        latency_us: time (µs) from the observation cutoff t_k to the moment its output is available.
+        horizon_us: the time its boxes describe, relative to t_k (0: a plain detector; Δ: a predictive one).
+    Call: ``detector(hist, t_k_us, ground_truth)`` → `BBOX_DTYPE` boxes with ``t = t_k`` (contract), where
+    `hist` is the (20, H, W) uint8 stacked histogram of the events in (t_k − window, t_k] and
+    ``ground_truth(τ_us)`` returns the geometric ground-truth boxes at τ ≤ now (only oracles may use it).
+    `reset()` is called at every episode start. The env calls the detector when its output becomes available
+    (at the first step time ≥ t_k + latency_us), in the order of t_k, so recurrent state stays causal.
+    """
+
+    latency_us: int
+    horizon_us: int
+
+    def reset(self) -> None: ...
+
+    def __call__(self, hist: np.ndarray, t_us: int, ground_truth: Callable[[int], np.ndarray]) -> np.ndarray: ...
+
+
+class GroundTruthDetector:
+    """Oracle: the geometric ground truth at t_k + `horizon_us`, available `latency_us` after t_k (score 1).
+
+    (a) GT at t: ``GroundTruthDetector(0, 0)``; (b) GT delayed by Δ: ``GroundTruthDetector(Δ, 0)``;
+    a perfect availability-time predictor: ``GroundTruthDetector(Δ, Δ)``.
+    """
+
+    def __init__(self, latency_us: int = 0, horizon_us: int = 0):
+        if int(latency_us) < 0 or int(horizon_us) < 0 or int(horizon_us) > int(latency_us):
+            raise InputError(f"oracle: need 0 <= horizon_us <= latency_us (got {horizon_us}, {latency_us})")
+        self.latency_us, self.horizon_us = int(latency_us), int(horizon_us)
+        self.needs_events = False
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, hist, t_us, ground_truth):
+        b = ground_truth(int(t_us) + self.horizon_us).copy()
+        b["t"] = int(t_us)
+        return b
+
+
+class InterceptEnv(gym.Env):
+    """
+    ## Description
+    A target (drone, bird or insect, from a `simbench` scene config; default scene ``intercept``: one drone in
+    front of trees and buildings) flies its scene trajectory, `speed` x faster than at 1x. An interceptor drone
+    starts at the scene camera's base pose, with the scene's forward-facing event camera on its nose (so its own
+    motion makes the background fire: ego-motion events). Each step (`stride_us`, default 33.333 ms) it gets the
+    events of the last window and the latest detections *available* at that time from a pluggable detector with
+    a latency (default: a ground-truth oracle with zero latency), and commands its acceleration. The question
+    the environment asks: does perception that predicts the scene at availability time catch more targets?
+
+    Dynamics (see `simbench.envs.intercept_world`): point mass, world-frame acceleration command (gravity
+    compensated), linear drag so the speed saturates at `v_max_mps`; the nose (and camera) turns towards the
+    velocity at most 360 deg/s, roll level. The target's trajectory is closed-form (MuJoCo kinematics; the scene
+    is the MuJoCo model of `simbench.sequence.SequenceSource`); collisions: ray casts against the scenery.
+
+    ## Action Space
+    ``Box(-1, 1, (3,), float32)``: the acceleration command in world axes (x, y, z; z up) as a fraction of
+    `a_max_mps2` (default 30 m/s²); commands with norm > 1 are scaled to norm 1, so |a| ≤ a_max.
+
+    ## Observation Space
+    ``Dict``:
+    * ``events``: ``Box(0, 255, (20, H, W), uint8)``, RVT stacked histogram (10 bins x 2 polarities) of the
+      events in (t_k − window_us, t_k]; all zeros when ``render_events=False``.
+    * ``t_us``: ``Box(0, 2**62, (1,), int64)``, t_k (µs since the episode start).
+    * ``det_boxes`` ``(K, 4) float32`` x, y, w, h px; ``det_scores`` ``(K,) float32``; ``det_classes``
+      ``(K,) int64`` (0 drone, 1 bird, 2 insect); ``det_count`` ``Discrete(K + 1)`` rows in use (by score):
+      the latest detector output available at t_k.
+    * ``det_t_us``: ``(1,) int64`` the time those boxes describe (their t_k + the detector's horizon), −1 before
+      the first output; ``det_cam_position`` ``(3,)`` m and ``det_cam_orientation`` ``(4,)`` wxyz: the camera
+      (rig) pose at that time, so bearings can be turned into world directions.
+    * ``position`` ``(3,)`` m, ``velocity`` ``(3,)`` m/s, ``orientation`` ``(4,)`` wxyz: the interceptor now
+      (rig frame x forward = camera axis, y left, z up; world z up).
+
+    ## Rewards
+    Per step: the range closed during the step (m; R_{k−1} − R_k, negative when opening), plus `capture_bonus`
+    (default +10) on capture and `crash_penalty` (default −10) on a crash.
+
+    ## Starting State
+    Scene layout, target trajectory and appearance come from a scene seed drawn from ``self.np_random``
+    (``reset(seed=...)``). The interceptor starts at rest at the scene camera's base pose (height and pitch of
+    the scene config), with the target's waypoints inside that view.
+
+    ## Episode End
+    Terminated on capture (range < `capture_radius_m`, 0.2 m, at any time within the step: closest approach of
+    the relative motion sampled at `substeps` points per step) or on a crash (altitude < 0.05 m or the path crosses
+    a building, tree or bush). Truncated at `time_limit_s` (default 4 s). ``info``: ``capture``, ``crash``,
+    ``time_to_intercept_s`` (NaN without capture), ``min_range_m`` (miss distance), ``range_m``, ``t_us``.
+
+    ## Arguments
+    ``gymnasium.make("simbench/Intercept-v0", scene="intercept", speed=1.0, width=128, height=96,
+    detector=None, render_events=True, ...)``:
+    * `scene`: scene name / YAML / `SceneConfig` (its first object is the target); `speed`: multiplier k.
+    * `width`, `height`: camera resolution (px); small by default because rendering every substep costs ~10-20 ms
+      per frame on a CPU (llvmpipe).
+    * `detector`: a `Detector` (default: ``GroundTruthDetector(0, 0)``, GT at t); `max_boxes` K (default 4).
+    * `render_events`: render the camera and simulate events (default True). With False no frame is rendered,
+      ``events`` stays zero and only oracle detectors make sense: the benchmark setting for oracle agents.
+    * `stride_us`, `window_us`, `substeps` (frames / dynamics samples per step, default 8 = 240 Hz),
+      `time_limit_s`, `capture_radius_m`, `capture_bonus`, `crash_penalty`, `dvs` ("clean" | "noisy" |
+      "realistic" | `DVSConfig`), `a_max_mps2`, `v_max_mps`, `render_mode` ("rgb_array": the camera view with the
+      ground-truth box in green and the available detections in red).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, scene: Any = "intercept", speed: float = 1.0, width: int = 128, height: int = 96,
+                 detector: Detector | None = None, render_events: bool = True, max_boxes: int = 4,
+                 stride_us: int = STRIDE_US, window_us: int | None = None, substeps: int = 8,
+                 time_limit_s: float = 4.0, capture_radius_m: float = 0.2, capture_bonus: float = 10.0,
+                 crash_penalty: float = -10.0, dvs: Any = "clean", a_max_mps2: float = 30.0,
+                 v_max_mps: float = 15.0, render_mode: str | None = None):
+        from simbench.scenes import load_scene
+
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise InputError(f"render_mode {render_mode!r}: supported: rgb_array")
+        self.scene = load_scene(scene)
+        if not self.scene.objects:
+            raise InputError(f"scene {self.scene.name!r} has no objects (the first one is the target)")
+        self.speed = float(speed)
+        if not np.isfinite(self.speed) or self.speed <= 0:
+            raise InputError(f"speed must be > 0, got {speed!r}")
+        self.width, self.height = int(width), int(height)
+        self.stride_us = int(stride_us)
+        self.window_us = int(window_us if window_us is not None else stride_us)
+        self.substeps = int(substeps)
+        if self.stride_us <= 0 or self.window_us <= 0 or self.substeps < 1:
+            raise InputError("stride_us and window_us must be > 0 and substeps >= 1")
+        self.time_limit_us = int(round(float(time_limit_s) * 1e6))
+        if self.time_limit_us < self.stride_us:
+            raise InputError(f"time_limit_s must cover at least one step, got {time_limit_s!r}")
+        self.capture_radius_m = float(capture_radius_m)
+        self.capture_bonus, self.crash_penalty = float(capture_bonus), float(crash_penalty)
+        self.cfg = W.InterceptorConfig(a_max_mps2=float(a_max_mps2), v_max_mps=float(v_max_mps))
+        self.detector = detector if detector is not None else GroundTruthDetector(0, 0)
+        self.render_events = bool(render_events)
+        self.dvs = dvs_config(dvs)
+        self.K = int(max_boxes)
+        if self.K < 1:
+            raise InputError("max_boxes must be >= 1")
+        self.render_mode = render_mode
+        H, Wd, K = self.height, self.width, self.K
+        f32 = np.float32
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), f32)
+        self.observation_space = spaces.Dict({
+            "events": spaces.Box(0, 255, (20, H, Wd), np.uint8),
+            "t_us": spaces.Box(0, 2**62, (1,), np.int64),
+            "det_boxes": spaces.Box(-_POS_LIM, _POS_LIM, (K, 4), f32),
+            "det_scores": spaces.Box(0.0, 1.0, (K,), f32),
+            "det_classes": spaces.Box(0, 2, (K,), np.int64),
+            "det_count": spaces.Discrete(K + 1),
+            "det_t_us": spaces.Box(-1, 2**62, (1,), np.int64),
+            "det_cam_position": spaces.Box(-_POS_LIM, _POS_LIM, (3,), f32),
+            "det_cam_orientation": spaces.Box(-1.0, 1.0, (4,), f32),
+            "position": spaces.Box(-_POS_LIM, _POS_LIM, (3,), f32),
+            "velocity": spaces.Box(-_POS_LIM, _POS_LIM, (3,), f32),
+            "orientation": spaces.Box(-1.0, 1.0, (4,), f32),
+        })
+        self._src = None
+        self._collider = None
+        self._sim = None
+
+    # ------------------------------------------------------------------------------------------------ episode
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        from simbench.events import EventSimulator
+        from simbench.sequence import SequenceSource
+
+        scene_seed = int(self.np_random.integers(0, 2**31 - 1))
+        if options and "scene_seed" in options:
+            scene_seed = int(options["scene_seed"])
+        self.close()
+        dur = self.time_limit_us + 2 * self.stride_us
+        self._src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
+                                   height=self.height, duration_us=dur)
+        self._collider = W.SceneryCollider(self._src.model, _static_group())
+        intr = self._src.intr
+        self._intr = (intr.fx, intr.fy, intr.cx, intr.cy)
+        meta = self._src.meta["objects"][0]
+        self._radius = float(meta["radius_m"])
+        self._target_class = int(meta["class_id"])
+        pos, rot = self._src.rig.base()
+        self._p = np.asarray(pos, np.float64).copy()
+        self._v = np.zeros(3)
+        self._rot = Rotation.from_quat(np.atleast_2d(rot.as_quat())[0])
+        self._t = 0
+        self._poses: dict[int, tuple[np.ndarray, Rotation]] = {0: (self._p.copy(), self._rot)}
+        self._events: deque = deque()
+        self._pending: deque = deque()
+        self._det = np.zeros(0, BBOX_DTYPE)
+        self._det_valid_t = -1
+        self._range = self._true_range(0)
+        self._min_range = self._range
+        self._capture = self._crash = False
+        self._tti = float("nan")
+        self.detector.reset()
+        if self.render_events:
+            self._sim = EventSimulator(self.height, self.width, self.dvs, seed=int(self.np_random.integers(2**31)))
+            self._sim.feed(self._frame(0), 0)
+        hist = self._hist()
+        self._pending.append((0, hist))
+        obs = self._observe(hist)
+        info = {"scene_seed": scene_seed, "target_radius_m": self._radius, "target_class": self._target_class,
+                "intrinsics": {"fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy,
+                               "width": self.width, "height": self.height},
+                "stride_us": self.stride_us, "capture_radius_m": self.capture_radius_m,
+                "a_max_mps2": self.cfg.a_max_mps2, "v_max_mps": self.cfg.v_max_mps, **self._info()}
+        return obs, info
+
+    def step(self, action):
+        if self._src is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, np.float64).reshape(3)
+        if not np.all(np.isfinite(a)):
+            raise InputError("action: non-finite acceleration command")
+        n = float(np.linalg.norm(a))
+        if n > 1.0:
+            a = a / n
+        acc = a * self.cfg.a_max_mps2
+        t0 = self._t
+        times = [t0 + int(round((j + 1) * self.stride_us / self.substeps)) for j in range(self.substeps)]
+        tau = (np.array(times) - t0) * 1e-6
+        P, V = W.propagate(self._p, self._v, acc, self.cfg.drag, tau)
+        prev_rel = self._target_pos(t0) - self._p
+        prev_p = self._p
+        rot = self._rot
+        r_before = self._range
+        for j, tj in enumerate(times):
+            dt = tau[j] - (tau[j - 1] if j else 0.0)
+            rot = W.slew_attitude(rot, V[j], dt, self.cfg)
+            self._poses[tj] = (P[j].copy(), rot)
+            rel = self._target_pos(tj) - P[j]
+            cpa = W.closest_approach(prev_rel, rel)
+            self._min_range = min(self._min_range, cpa)
+            crashed = P[j][2] < self.cfg.min_altitude_m or self._collider.hits(prev_p, P[j])
+            if cpa < self.capture_radius_m and not self._capture:
+                self._capture = True
+                self._tti = tj * 1e-6
+            if crashed and not self._capture:
+                self._crash = True
+            if self.render_events:
+                ev = self._sim.feed(self._frame(tj, (P[j], rot)), tj)
+                if ev.size:
+                    self._events.append(ev)
+            prev_rel, prev_p = rel, P[j]
+            if self._capture or self._crash:
+                times = times[:j + 1]
+                break
+        self._p, self._v, self._rot = P[len(times) - 1].copy(), V[len(times) - 1].copy(), rot
+        self._t = times[-1]
+        self._range = self._true_range(self._t)
+        reward = (r_before - self._range) + (self.capture_bonus if self._capture else 0.0) \
+            + (self.crash_penalty if self._crash else 0.0)
+        terminated = self._capture or self._crash
+        truncated = (not terminated) and self._t >= self.time_limit_us
+        hist = self._hist()
+        self._pending.append((self._t, hist))
+        obs = self._observe(hist)
+        return obs, float(reward), bool(terminated), bool(truncated), self._info()
+
+    # ------------------------------------------------------------------------------------------------ helpers
+    def _target_pos(self, t_us: int) -> np.ndarray:
+        return np.asarray(self._src.object_states(int(t_us))[0]["position_m"], np.float64)
+
+    def _true_range(self, t_us: int) -> float:
+        return float(np.linalg.norm(self._target_pos(t_us) - self._poses[t_us][0]))
+
+    def _pose_at(self, t_us: int) -> tuple[np.ndarray, Rotation]:
+        if t_us in self._poses:
+            return self._poses[t_us]
+        if t_us > self._t:
+            raise InputError(f"ground truth at {t_us} µs requested at {self._t} µs: the future is not known")
+        ks = np.array(sorted(self._poses))
+        return self._poses[int(ks[np.searchsorted(ks, t_us, side="right") - 1])]
+
+    def ground_truth(self, t_us: int) -> np.ndarray:
+        """Geometric ground truth (BBOX_DTYPE, score 1) at `t_us` ≤ now: the target's bounding sphere seen from
+        the interceptor's camera pose at that time (no occlusion test; empty when out of view)."""
+        t_us = int(t_us)
+        pos, rot = self._pose_at(t_us)
+        b = W.sphere_box(self._target_pos(t_us), self._radius, pos, rot, *self._intr, self.width, self.height)
+        rows = [] if b is None else [(b, self._target_class, 1, 1.0)]
+        return W.boxes_of(t_us, rows)
+
+    def _frame(self, t_us: int, pose=None) -> np.ndarray:
+        pos, rot = pose if pose is not None else self._poses[t_us]
+        return self._src.render(int(t_us), camera_pose=(pos, W.quat_wxyz(rot))).luminance
+
+    def _hist(self) -> np.ndarray:
+        lo = self._t - self.window_us
+        while self._events and self._events[0]["t"][-1] <= lo:
+            self._events.popleft()
+        if not self._events:
+            return np.zeros((20, self.height, self.width), np.uint8)
+        ev = np.concatenate(list(self._events))
+        ev = ev[ev["t"] > lo]
+        return stacked_histogram(ev.astype(EVENT_DTYPE, copy=False), self.height, self.width)
+
+    def _observe(self, hist: np.ndarray) -> dict:
+        lat = self.detector.latency_us
+        while self._pending and self._pending[0][0] + lat <= self._t:
+            tk, h = self._pending.popleft()
+            det = np.asarray(self.detector(h, tk, self.ground_truth))
+            if det.dtype != BBOX_DTYPE:
+                raise InputError(f"detector returned {det.dtype}, expected BBOX_DTYPE")
+            self._det = det
+            self._det_valid_t = tk + self.detector.horizon_us
+        K = self.K
+        order = np.argsort(-self._det["class_confidence"], kind="stable")[:K] if self._det.size else []
+        d = self._det[order] if self._det.size else self._det
+        boxes = np.zeros((K, 4), np.float32)
+        scores = np.zeros(K, np.float32)
+        classes = np.zeros(K, np.int64)
+        n = int(d.size)
+        if n:
+            boxes[:n] = np.stack([d["x"], d["y"], d["w"], d["h"]], axis=1)
+            scores[:n] = np.clip(d["class_confidence"], 0, 1)
+            classes[:n] = np.clip(d["class_id"], 0, 2)
+        if self._det_valid_t >= 0:
+            cp, cr = self._pose_at(min(self._det_valid_t, self._t))
+        else:
+            cp, cr = self._p, self._rot
+        return {
+            "events": hist if self.render_events else np.zeros_like(hist),
+            "t_us": np.array([self._t], np.int64),
+            "det_boxes": np.clip(boxes, -_POS_LIM, _POS_LIM), "det_scores": scores, "det_classes": classes,
+            "det_count": n, "det_t_us": np.array([self._det_valid_t], np.int64),
+            "det_cam_position": np.clip(cp, -_POS_LIM, _POS_LIM).astype(np.float32),
+            "det_cam_orientation": W.quat_wxyz(cr).astype(np.float32),
+            "position": np.clip(self._p, -_POS_LIM, _POS_LIM).astype(np.float32),
+            "velocity": np.clip(self._v, -_POS_LIM, _POS_LIM).astype(np.float32),
+            "orientation": W.quat_wxyz(self._rot).astype(np.float32),
+        }
+
+    def _info(self) -> dict:
+        return {"capture": self._capture, "crash": self._crash, "time_to_intercept_s": self._tti,
+                "min_range_m": float(self._min_range), "range_m": float(self._range), "t_us": int(self._t)}
+
+    # ------------------------------------------------------------------------------------------------ render
+    def render(self):
+        if self.render_mode != "rgb_array" or self._src is None:
+            return None
+        pos, rot = self._poses[self._t]
+        img = self._src.render(self._t, rgb=True, camera_pose=(pos, W.quat_wxyz(rot))).rgb
+        return draw_boxes(img, self.ground_truth(self._t), self._det)
+
+    def close(self):
+        if self._src is not None:
+            self._src.close()
+            self._src = None
+        self._collider = None
+
+
+def _static_group() -> int:
+    from simbench.assets import STATIC_GROUP
+    return int(STATIC_GROUP)

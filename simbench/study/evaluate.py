@@ -1,0 +1,122 @@
+"""Study evaluation: causal predictions of every model on every test speed, extrapolation baselines, sAP rows.
+
+Predictions are cached per (model checkpoint hash, test set, speed) as ``.npz`` so a rerun skips finished work.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from chronofuse.baselines import extrapolate
+from chronofuse.baselines.kalman import KalmanConfig, tune_kalman
+from chronofuse.data.windows import step_times
+from chronofuse.datasets import find_sequences, load_sequence
+from chronofuse.datasets.simbench import sequence_label_times
+from chronofuse.eval import evaluate_streaming
+from chronofuse.inference import predict_sequence
+from chronofuse.io import BBOX_DTYPE, atomic_write_bytes
+from simbench.generate.config import speed_dirname
+
+CLASS_NAMES = ("drone", "bird", "insect")
+
+
+def load_split(test_dir: Path, speed: float, split: str = "test") -> tuple[dict, dict, dict]:
+    """Labels, ground-truth frame times and sequence objects of one speed of a test set."""
+    root = Path(test_dir) / speed_dirname(speed) / split
+    labels, times, seqs = {}, {}, {}
+    for p in find_sequences(root, format="simbench"):
+        seq = load_sequence(p, format="simbench")
+        seqs[seq.name] = seq
+        labels[seq.name] = seq.labels
+        times[seq.name] = sequence_label_times(seq)
+    return labels, times, seqs
+
+
+def _save_npz(path: Path, preds: dict[str, np.ndarray]) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, **preds)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _load_npz(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k].astype(BBOX_DTYPE) for k in z.files}
+
+
+def predict_split(model: torch.nn.Module, data_cfg: Any, seqs: dict, cache: Path, desc: str,
+                  progress: bool = True) -> dict[str, np.ndarray]:
+    """Predictions {sequence: BBOX_DTYPE} (t = t_k) of `model` on `seqs`, cached in `cache` (.npz)."""
+    if cache.is_file():
+        return _load_npz(cache)
+    preds = {}
+    for name in tqdm(sorted(seqs), desc=desc, unit="seq", disable=not progress, leave=False):
+        preds[name] = predict_sequence(model, seqs[name], data_cfg)
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    _save_npz(cache, preds)
+    return preds
+
+
+def step_grid(seqs: dict, data_cfg: Any) -> dict[str, np.ndarray]:
+    """Every prediction step time t_k (µs) per sequence, so steps without boxes are seen by the baselines."""
+    return {n: step_times(int(s.duration_us), data_cfg) for n, s in seqs.items()}
+
+
+def eval_times(label_times: dict, steps: dict, horizon_us: int) -> dict[str, np.ndarray]:
+    """Ground-truth frames scored at this horizon: per step t_k, the label-grid time nearest t_k + Δ (within half a
+    label period; later than the sequence end → none). Labels at 60 Hz and steps at 30 Hz thus give one image per
+    step, and frames between steps are not counted as misses of every method."""
+    out = {}
+    for name, grid in label_times.items():
+        grid = np.asarray(grid, np.int64)
+        q = np.asarray(steps[name], np.int64) + int(horizon_us)
+        if grid.size == 0 or q.size == 0:
+            out[name] = np.zeros(0, np.int64)
+            continue
+        half = (np.median(np.diff(grid)) / 2) if grid.size > 1 else 1
+        i = np.clip(np.searchsorted(grid, q), 1, grid.size - 1) if grid.size > 1 else np.zeros(q.size, np.int64)
+        if grid.size > 1:
+            i = np.where(np.abs(grid[i - 1] - q) <= np.abs(grid[i] - q), i - 1, i)
+        ok = np.abs(grid[i] - q) <= half
+        out[name] = np.unique(grid[i[ok]])
+    return out
+
+
+def _half_period(label_times: dict) -> int:
+    d = [np.median(np.diff(np.asarray(g))) for g in label_times.values() if len(g) > 1]
+    return int(min(d) // 2) if d else 0
+
+
+def gt_for_horizon(labels: dict, label_times: dict, steps: dict, horizon_us: int) -> dict[str, Any]:
+    """Keyword arguments of `evaluate_streaming` scoring only the frames of `eval_times` at this horizon."""
+    times = eval_times(label_times, steps, horizon_us)
+    labs = {n: b[np.isin(b["t"], times[n])] for n, b in labels.items()}
+    return {"labels": labs, "label_times": times, "step_times": steps, "class_names": CLASS_NAMES,
+            "tolerance_us": _half_period(label_times)}
+
+
+def score(preds: dict, labels: dict, label_times: dict, steps: dict, horizon_us: int) -> dict[str, Any]:
+    """Fixed-horizon sAP (percent) of predictions against ground truth at t_k + horizon, on the frames of
+    `eval_times`."""
+    kw = gt_for_horizon(labels, label_times, steps, horizon_us)
+    res = evaluate_streaming(preds, kw.pop("labels"), horizon_us=horizon_us, **kw)
+    keep = ("sAP", "sAP50", "sAP75", "AP_small", "AP_medium", "AP_large", "AR100", "per_class", "n_images", "n_gt",
+            "n_pred")
+    return {k: res[k] for k in keep if k in res}
+
+
+def tune(preds: dict, labels: dict, label_times: dict, steps: dict, horizon_us: int) -> tuple[KalmanConfig, list]:
+    """Kalman settings maximising sAP at `horizon_us` on validation predictions (`tune_kalman`'s grid)."""
+    kw = gt_for_horizon(labels, label_times, steps, horizon_us)
+    return tune_kalman(preds, kw.pop("labels"), horizon_us, **kw)
+
+
+def baseline(preds: dict, method: str, horizon_us: int, steps: dict, kalman: KalmanConfig | None) -> dict:
+    """Constant-velocity or Kalman extrapolation of `preds` to t_k + horizon (causal)."""
+    return extrapolate(preds, horizon_us, method=method, config=kalman if method == "kalman" else None,
+                       step_times=steps)
