@@ -52,15 +52,17 @@ class PNAgent:
     """Proportional navigation (module docstring) for `simbench/Intercept-v0`.
 
     Args:
-        N: navigation constant (default 3). v_des_mps: desired speed along the line of sight (m/s).
+        N: navigation constant (default 3). v_des_mps: desired speed along the line of sight (m/s; default: the
+            env's v_max_mps from the reset info).
         k_close: gain (1/s) of the along-line-of-sight speed term.
     Call ``reset(info)`` with the env's reset info (intrinsics, target radius, a_max), then ``act(obs)``.
     """
 
-    def __init__(self, N: float = 3.0, v_des_mps: float = 15.0, k_close: float = 4.0):
-        if N <= 0 or v_des_mps <= 0 or k_close <= 0:
+    def __init__(self, N: float = 3.0, v_des_mps: float | None = None, k_close: float = 4.0):
+        if N <= 0 or (v_des_mps is not None and v_des_mps <= 0) or k_close <= 0:
             raise InputError("PN: N, v_des_mps and k_close must be > 0")
-        self.N, self.v_des, self.k_close = float(N), float(v_des_mps), float(k_close)
+        self.N, self.k_close = float(N), float(k_close)
+        self._v_des = None if v_des_mps is None else float(v_des_mps)
         self.reset({})
 
     def reset(self, info: dict) -> None:
@@ -68,7 +70,8 @@ class PNAgent:
         self.f = (float(intr.get("fx", 1.0)), float(intr.get("fy", 1.0)), float(intr.get("cx", 0.0)),
                   float(intr.get("cy", 0.0)))
         self.radius = float(info.get("target_radius_m", 0.15))
-        self.a_max = float(info.get("a_max_mps2", 30.0))
+        self.a_max = float(info.get("a_max_mps2", 20.0))
+        self.v_des = self._v_des if self._v_des is not None else float(info.get("v_max_mps", 10.0))
         self.p_hat: np.ndarray | None = None
         self.u_prev: np.ndarray | None = None
         self.t_prev: int | None = None

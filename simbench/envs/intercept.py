@@ -6,6 +6,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import contextlib  # noqa: E402
 from collections import deque  # noqa: E402
 from typing import Any, Callable, Protocol  # noqa: E402
 
@@ -85,7 +86,8 @@ class InterceptEnv(gym.Env):
 
     ## Action Space
     ``Box(-1, 1, (3,), float32)``: the acceleration command in world axes (x, y, z; z up) as a fraction of
-    `a_max_mps2` (default 30 m/s²); commands with norm > 1 are scaled to norm 1, so |a| ≤ a_max.
+    `a_max_mps2` (default 20 m/s²; terminal speed `v_max_mps`, default 10 m/s); commands with norm > 1 are
+    scaled to norm 1, so |a| ≤ a_max.
 
     ## Observation Space
     ``Dict``:
@@ -137,8 +139,8 @@ class InterceptEnv(gym.Env):
                  detector: Detector | None = None, render_events: bool = True, max_boxes: int = 4,
                  stride_us: int = STRIDE_US, window_us: int | None = None, substeps: int = 8,
                  time_limit_s: float = 4.0, capture_radius_m: float = 0.2, capture_bonus: float = 10.0,
-                 crash_penalty: float = -10.0, dvs: Any = "clean", a_max_mps2: float = 30.0,
-                 v_max_mps: float = 15.0, render_mode: str | None = None):
+                 crash_penalty: float = -10.0, dvs: Any = "clean", a_max_mps2: float = 20.0,
+                 v_max_mps: float = 10.0, render_mode: str | None = None):
         from simbench.scenes import load_scene
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -200,8 +202,9 @@ class InterceptEnv(gym.Env):
             scene_seed = int(options["scene_seed"])
         self.close()
         dur = self.time_limit_us + 2 * self.stride_us
-        self._src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
-                                   height=self.height, duration_us=dur)
+        with lazy_renderer():
+            self._src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
+                                       height=self.height, duration_us=dur)
         self._collider = W.SceneryCollider(self._src.model, _static_group())
         intr = self._src.intr
         self._intr = (intr.fx, intr.fy, intr.cx, intr.cy)
@@ -378,6 +381,44 @@ class InterceptEnv(gym.Env):
             self._src.close()
             self._src = None
         self._collider = None
+
+
+class _LazyFrameRenderer:
+    """Stands in for `simbench.render.FrameRenderer`: the real one (GL contexts, ~0.7 s each on llvmpipe) is
+    created on first use, so episodes that never render (``render_events=False``) do not pay for it."""
+
+    def __init__(self, *args, **kwargs):
+        self._args, self._kwargs, self._real = args, kwargs, None
+
+    def _get(self):
+        if self._real is None:
+            from simbench.render import FrameRenderer
+            self._real = FrameRenderer(*self._args, **self._kwargs)
+        return self._real
+
+    def rgb(self, *a, **k):
+        return self._get().rgb(*a, **k)
+
+    def segmentation(self, *a, **k):
+        return self._get().segmentation(*a, **k)
+
+    def close(self) -> None:
+        if self._real is not None:
+            self._real.close()
+            self._real = None
+
+
+@contextlib.contextmanager
+def lazy_renderer():
+    """While active, `SequenceSource` builds a `_LazyFrameRenderer` (same behaviour, created on first use)."""
+    import simbench.sequence as S
+
+    old = S.FrameRenderer
+    S.FrameRenderer = _LazyFrameRenderer
+    try:
+        yield
+    finally:
+        S.FrameRenderer = old
 
 
 def _static_group() -> int:

@@ -39,8 +39,8 @@ class InterceptorConfig:
     linear drag), `slew_dps` (deg/s, nose turn rate), `align_speed_mps` (m/s, nose follows the velocity above it),
     `min_altitude_m` (m, below it the interceptor has crashed into the ground)."""
 
-    a_max_mps2: float = 30.0
-    v_max_mps: float = 15.0
+    a_max_mps2: float = 20.0
+    v_max_mps: float = 10.0
     slew_dps: float = 360.0
     align_speed_mps: float = 1.0
     min_altitude_m: float = 0.05

@@ -1,0 +1,193 @@
+"""`simbench intercept-bench`: proportional-navigation pursuers fed by different detectors on `Intercept-v0`.
+
+    simbench intercept-bench --episodes 100 --speeds 1 2 4 [--agents gt gt-delayed ...] [--checkpoints DIR]
+                             [--out results/intercept]
+
+Agents (all the same PN pursuer, N = 3, `simbench.envs.agents.PNAgent`; they differ in what they see):
+  gt            ground truth at t (zero latency)                      -- no events rendered
+  gt-delayed    ground truth of t − Δ, available at t (latency Δ)      -- no events rendered
+  rvt           RVT checkpoint, latency Δ, boxes describe t_k          -- events rendered
+  rvt-kalman    RVT + Kalman extrapolation by Δ (chronofuse.baselines) -- events rendered
+  chronofuse    ChronoFuse checkpoint, latency Δ, boxes describe t_k+Δ -- events rendered
+Checkpoints: ``--rvt-checkpoint`` / ``--chronofuse-checkpoint``, or ``--checkpoints DIR`` holding ``rvt.pt`` /
+``chronofuse.pt`` or ``rvt/last.pt`` / ``chronofuse/last.pt``. Learned agents without one are skipped (stderr).
+Episode i uses ``reset(seed=seed + i)`` for every agent and speed: the same scenes for all agents.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from chronofuse.errors import InputError
+from chronofuse.io import atomic_write_bytes, atomic_write_json
+
+AGENTS = ("gt", "gt-delayed", "rvt", "rvt-kalman", "chronofuse")
+LEARNED = {"rvt": "rvt", "rvt-kalman": "rvt", "chronofuse": "chronofuse"}
+DESCRIPTIONS = {"gt": "(a) PN + ground truth at t", "gt-delayed": "(b) PN + ground truth delayed by Δ",
+                "rvt": "(c) PN + RVT (latency Δ)", "rvt-kalman": "(d) PN + RVT + Kalman to t_k+Δ",
+                "chronofuse": "(e) PN + ChronoFuse (predicts t_k+Δ)"}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--episodes", type=int, default=100, help="episodes per agent and speed (default 100)")
+    p.add_argument("--speeds", type=float, nargs="+", default=[1.0, 2.0, 4.0], help="speed multipliers k")
+    p.add_argument("--agents", nargs="+", default=list(AGENTS), choices=AGENTS, metavar="AGENT",
+                   help=f"agents to run (default: all; {', '.join(AGENTS)})")
+    p.add_argument("--checkpoints", type=Path, default=None, help="folder with rvt/chronofuse checkpoints")
+    p.add_argument("--rvt-checkpoint", type=Path, default=None)
+    p.add_argument("--chronofuse-checkpoint", type=Path, default=None)
+    p.add_argument("--out", type=Path, default=Path("results/intercept"), help="output folder")
+    p.add_argument("--scene", default="intercept", help="scene name or YAML (default intercept)")
+    p.add_argument("--seed", type=int, default=0, help="episode i uses reset(seed=SEED + i)")
+    p.add_argument("--horizon-ms", type=float, default=33.333, help="Δ (ms): latency of delayed/learned agents")
+    p.add_argument("--time-limit-s", type=float, default=4.0, help="episode time limit (s)")
+    p.add_argument("--width", type=int, default=128, help="camera width px (learned agents)")
+    p.add_argument("--height", type=int, default=96, help="camera height px (learned agents)")
+    p.add_argument("--device", default="cpu", help="torch device for learned agents")
+
+
+def _find_checkpoint(args, kind: str) -> Path | None:
+    explicit = getattr(args, f"{kind}_checkpoint")
+    if explicit is not None:
+        if not explicit.is_file():
+            raise InputError(f"--{kind}-checkpoint {explicit}: not found")
+        return explicit
+    if args.checkpoints is not None:
+        for cand in (args.checkpoints / f"{kind}.pt", args.checkpoints / kind / "last.pt",
+                     args.checkpoints / kind / "best.pt"):
+            if cand.is_file():
+                return cand
+    return None
+
+
+def _detector(agent: str, delta_us: int, ckpt: Path | None, device: str):
+    from simbench.envs.agents import GroundTruthDetector, KalmanDetector, ModelDetector
+
+    if agent == "gt":
+        return GroundTruthDetector(0, 0)
+    if agent == "gt-delayed":
+        return GroundTruthDetector(delta_us, 0)
+    if agent == "rvt":
+        return ModelDetector(ckpt, latency_us=delta_us, horizon_us=0, device=device)
+    if agent == "rvt-kalman":
+        return KalmanDetector(ModelDetector(ckpt, latency_us=delta_us, horizon_us=0, device=device), delta_us)
+    return ModelDetector(ckpt, latency_us=delta_us, horizon_us=delta_us, device=device)
+
+
+def summarize(eps: list[dict]) -> dict:
+    """capture rate, mean time to intercept (captures only, s), median miss distance (min range, m), crashes."""
+    cap = np.array([e["capture"] for e in eps], bool)
+    tti = np.array([e["time_to_intercept_s"] for e in eps], float)
+    miss = np.array([e["min_range_m"] for e in eps], float)
+    return {"episodes": len(eps), "capture_rate": float(cap.mean()) if eps else None,
+            "mean_time_to_intercept_s": float(np.mean(tti[cap])) if cap.any() else None,
+            "median_miss_distance_m": float(np.median(miss)) if eps else None,
+            "crash_rate": float(np.mean([e["crash"] for e in eps])) if eps else None}
+
+
+def format_table(rows: list[dict]) -> str:
+    """Markdown table of [{agent, speed, summary...}]."""
+    def f(v, fmt):
+        return "–" if v is None else format(v, fmt)
+    lines = ["| agent | speed | episodes | capture rate | mean time to intercept (s) | median miss distance (m) "
+             "| crash rate |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {DESCRIPTIONS[r['agent']]} | {r['speed']:g}x | {r['episodes']} | "
+                     f"{f(r['capture_rate'], '.2f')} | {f(r['mean_time_to_intercept_s'], '.3f')} | "
+                     f"{f(r['median_miss_distance_m'], '.3f')} | {f(r['crash_rate'], '.2f')} |")
+    return "\n".join(lines)
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for agent in dict.fromkeys(r["agent"] for r in rows):
+        rr = sorted((r for r in rows if r["agent"] == agent), key=lambda r: r["speed"])
+        k = [r["speed"] for r in rr]
+        for ax, key in zip(axes, ("capture_rate", "mean_time_to_intercept_s", "median_miss_distance_m")):
+            ax.plot(k, [np.nan if r[key] is None else r[key] for r in rr], "o-", label=DESCRIPTIONS[agent])
+    for ax, t in zip(axes, ("capture rate", "mean time to intercept (s)", "median miss distance (m)")):
+        ax.set_xlabel("speed multiplier k")
+        ax.set_title(t)
+        ax.grid(alpha=0.3)
+    axes[2].axhline(0.2, color="k", lw=0.8, ls="--")
+    axes[0].set_ylim(0, 1.05)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def run(args: argparse.Namespace) -> int:
+    from simbench.envs.agents import PNAgent, run_episode
+    from simbench.envs.intercept import InterceptEnv
+
+    if args.episodes < 1:
+        raise InputError(f"--episodes must be >= 1, got {args.episodes}")
+    if any(not np.isfinite(k) or k <= 0 for k in args.speeds):
+        raise InputError("--speeds must be positive")
+    if not np.isfinite(args.horizon_ms) or args.horizon_ms < 0:
+        raise InputError("--horizon-ms must be >= 0")
+    delta_us = int(round(args.horizon_ms * 1000))
+    agents = []
+    for a in dict.fromkeys(args.agents):
+        ckpt = None
+        if a in LEARNED:
+            ckpt = _find_checkpoint(args, LEARNED[a])
+            if ckpt is None:
+                print(f"intercept-bench: skipping {a}: no {LEARNED[a]} checkpoint (give --checkpoints DIR or "
+                      f"--{LEARNED[a]}-checkpoint PATH)", file=sys.stderr)
+                continue
+        agents.append((a, ckpt))
+    if not agents:
+        raise InputError("no agent to run")
+    rows, episodes = [], {}
+    t_all = time.perf_counter()
+    for agent, ckpt in agents:
+        for k in args.speeds:
+            t0 = time.perf_counter()
+            det = _detector(agent, delta_us, ckpt, args.device)
+            env = InterceptEnv(scene=args.scene, speed=k, width=args.width, height=args.height, detector=det,
+                               render_events=agent in LEARNED, time_limit_s=args.time_limit_s)
+            eps = []
+            for i in range(args.episodes):
+                r = run_episode(env, PNAgent(), seed=args.seed + i)
+                eps.append({"seed": args.seed + i, "capture": bool(r["capture"]), "crash": bool(r["crash"]),
+                            "time_to_intercept_s": None if not r["capture"] else float(r["time_to_intercept_s"]),
+                            "min_range_m": float(r["min_range_m"]), "steps": int(r["steps"])})
+            env.close()
+            s = summarize([{**e, "time_to_intercept_s": np.nan if e["time_to_intercept_s"] is None
+                            else e["time_to_intercept_s"]} for e in eps])
+            row = {"agent": agent, "speed": float(k), **s}
+            rows.append(row)
+            episodes[f"{agent}@{k:g}x"] = eps
+            print(f"intercept-bench: {agent} {k:g}x: capture {s['capture_rate']:.2f} "
+                  f"({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    table = format_table(rows)
+    print(table)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"episodes": args.episodes, "speeds": list(args.speeds), "agents": [a for a, _ in agents],
+              "checkpoints": {a: str(c) for a, c in agents if c is not None}, "scene": str(args.scene),
+              "seed": args.seed, "horizon_us": delta_us, "time_limit_s": args.time_limit_s,
+              "width": args.width, "height": args.height, "pn_navigation_constant": 3.0,
+              "env_defaults": {"a_max_mps2": 20.0, "v_max_mps": 10.0, "capture_radius_m": 0.2, "stride_us": 33333}}
+    atomic_write_json(out / "results.json", {"config": config, "rows": rows, "episodes": episodes})
+    cmd = " ".join(["simbench", "intercept-bench", *sys.argv[2:]])
+    atomic_write_bytes(out / "table.md", (f"<!-- {json.dumps(config, sort_keys=True)} -->\n\n{table}\n").encode())
+    plot(rows, out / "intercept.png")
+    print(f"intercept-bench: wrote {out}/table.md, results.json, intercept.png in "
+          f"{time.perf_counter() - t_all:.1f} s ({cmd})", file=sys.stderr)
+    return 0
