@@ -168,8 +168,8 @@ def clean_pass1_u8(vu, lin_lut, prev_old, prev_new, lo, hi, check_prev, flag):
 
 
 @njit(cache=True)
-def clean_pass2(act, prev_old, prev_new, ref, lo, hi, last_ev, con, coff, e_on, e_off, eps, th, t0, dt_int, refr,
-                o_t, o_i, o_p, n, start):
+def clean_pass2(act, prev_old, prev_new, ref, lo, hi, last_ev, con, coff, e_on, e_off, eps, th, t0, dt_int,
+                refr, o_t, o_i, o_p, n, start):
     """Clean pixel, pass 2: events of the flagged pixels `act` (ascending indices), from `start` on.
 
     The log signal runs linearly from response(prev_old) to response(prev_new). State: `ref` reference level
@@ -209,8 +209,8 @@ def init_bounds(ref, con, coff, e_on, e_off, eps, th, lo, hi):
 
 
 @njit(cache=True)
-def general_pass1_f32(vf, log_in, lf_old, lf_new, R, slope, con, coff, lp_mode, alpha_poly, alpha_k, a_off, t0, t1,
-                      flag):
+def general_pass1_f32(vf, log_in, lf_old, lf_new, R, slope, con, coff, lp_mode, alpha_poly, alpha_k, a_off,
+                      t0, t1, flag):
     """Full pixel, pass 1 (vectorised, touches no state) for a float32 frame with log response `log_in`.
 
     Low-pass (`lp_mode` 1 or 2): lf_new = lf_old + α·(log_in − lf_old) with α = 1 − exp(−alpha_k·(min(I, 1) +
