@@ -224,6 +224,8 @@ def test_motion_groups():
     assert all(x["sAP"] == pytest.approx(100.0) for x in g)
     assert g[0]["displacement_max"] <= g[1]["displacement_min"] <= g[1]["displacement_max"] <= g[2]["displacement_min"]
     stale = evaluate_streaming(lab, lab, D, skip_first_us=D, motion_groups=3)["motion_groups"]["groups"]
+    ref = evaluate_streaming(lab, lab, D, skip_first_us=D, motion_groups=3, engine="pycocotools")
+    assert [x["sAP"] for x in ref["motion_groups"]["groups"]] == pytest.approx([x["sAP"] for x in stale], abs=1e-9)
     assert stale[0]["sAP"] > stale[2]["sAP"] + 20
     # streaming protocol: Δ = 33333 is 1 µs off the label grid; motion uses half the label spacing as tolerance
     st = evaluate_streaming(lab, lab, 33333, protocol="streaming", runtimes=RuntimeModel("constant", 10000.0),
@@ -235,3 +237,13 @@ def test_recovery_fraction():
     assert recovery_fraction(40.0, 30.0, 50.0) == pytest.approx(0.5)
     assert recovery_fraction(30.0, 30.0, 50.0) == 0.0 and recovery_fraction(50.0, 30.0, 50.0) == 1.0
     assert np.isnan(recovery_fraction(1.0, 2.0, 2.0))
+
+
+def test_motion_groups_need_unique_track_ids():
+    lab = moving_labels(n_t=10, n_obj=4)
+    anon = lab.copy()
+    anon["track_id"] = 0
+    m = evaluate_streaming(oracle(anon, D), anon, D, motion_groups=3)["motion_groups"]
+    assert m["n_without_history"] == 8 * 4 and sum(g["n_gt"] for g in m["groups"]) == 0
+    m = evaluate_streaming(oracle(lab, D), lab, D, motion_groups=3)["motion_groups"]
+    assert sum(g["n_gt"] for g in m["groups"]) == 8 * 4 and m["n_without_history"] == 0

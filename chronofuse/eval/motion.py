@@ -6,8 +6,8 @@ Displacement of a ground-truth box b at time τ (track id i, sequence s) over Δ
 
 where b′ is the box of the same track i in the same sequence at the label time nearest to τ − Δ (within half the
 median label spacing of that sequence, independent of the pairing tolerance), c = box centre and sqrt(w·h) the box scale at τ (px / px, dimensionless; w·h floored at
-1e-12). Boxes whose track has no box at τ − Δ (new objects, or τ − Δ before the first label) have no displacement
-and belong to no group.
+1e-12). Boxes whose track has no box at τ − Δ (new objects, or τ − Δ before the first label), or whose track id is
+not unique in either frame (e.g. datasets without track ids), have no displacement and belong to no group.
 
 Groups: the boxes with a displacement are sorted by d (stable) and split into `n_groups` (default 3: slow, medium,
 fast) of equal cardinality (``numpy.array_split``: sizes differ by at most one). AP per group g is computed by
@@ -52,8 +52,11 @@ def displacements(pairs: Pairs, labels: dict[str, np.ndarray], motion_horizon_us
         skeys = keys[order]
         q = g["track_id"].astype(np.int64) * n_t + np.maximum(k, 0)
         pos = np.searchsorted(skeys, q, side="left")
-        hit = (k >= 0) & (pos < skeys.size)
-        hit[hit] = skeys[pos[hit]] == q[hit]
+        end = np.searchsorted(skeys, q, side="right")
+        cur_key = g["track_id"].astype(np.int64) * n_t + np.searchsorted(times, g["t"])
+        cur_n = np.searchsorted(skeys, cur_key, side="right") - np.searchsorted(skeys, cur_key, side="left")
+        # exactly one box of the track at both times (track ids repeated within a frame are ambiguous: no group)
+        hit = (k >= 0) & (end - pos == 1) & (cur_n == 1)
         prev = lab[order[pos[hit]]]
         cur = g[hit]
         d = np.linalg.norm(_centers(cur) - _centers(prev), axis=1)
