@@ -10,7 +10,8 @@ reported as ``warmup_s_once_per_process``). Stages: ``setup`` builds the scene a
 times, ``render`` draws frames (MuJoCo EGL, CPU llvmpipe here), ``events`` is the DVS simulator, ``labels`` the box
 computation, ``io`` the HDF5/npy writing. Goal (issue 4): events + labels + I/O add ≤ 30 % to rendering alone
 (render + sampling). One sequence per speed runs serially in this process; on a shared machine the numbers are
-noisy — the stage *shares* are measured within the same run, so they are more robust than the absolute rates.
+noisy — the stage *shares* are measured within the same run, so they are more robust than the absolute rates, and
+``sim_s_per_cpu_s`` (process CPU time, all threads incl. llvmpipe's) is less sensitive to other load than wall time.
 """
 
 from __future__ import annotations
@@ -47,9 +48,9 @@ def bench(speeds: list[float], duration_s: float, resolution: str, scene: str, d
         for job in plan_jobs(cfg):
             folder = Path(tmp) / job.rel_dir
             folder.mkdir(parents=True)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             meta = write_sequence(job, folder, real_source)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             tm = meta["timings"]
             st = {k: float(tm.get(k, 0.0)) for k in STAGES}
             rend = st["render"] + st["sampling"]
@@ -60,6 +61,7 @@ def bench(speeds: list[float], duration_s: float, resolution: str, scene: str, d
                 "speed": job.speed, "duration_s": duration_s, "wall_s": round(wall, 3),
                 "sim_s_per_wall_s": round(duration_s / wall, 4),
                 "sim_s_per_wall_s_excl_setup": round(duration_s / steady, 4) if steady > 0 else None,
+                "cpu_s": round(cpu, 3), "sim_s_per_cpu_s": round(duration_s / cpu, 4) if cpu > 0 else None,
                 "stage_s": {k: round(v, 3) for k, v in st.items()},
                 "share_excl_setup": {k: round(v / steady, 3) for k, v in st.items() if k != "setup"},
                 "overhead_vs_render": round(extra / rend, 3) if rend > 0 else None,

@@ -77,7 +77,7 @@ def check_output_folder(out: Path, config: GenerateConfig) -> None:
                              f"use another --out or the same arguments to resume")
         return
     if out.is_dir():
-        other = [p.name for p in out.iterdir() if p.name != LOCK_NAME]
+        other = [p.name for p in out.iterdir() if p.name != LOCK_NAME and not p.name.startswith(TMP_PREFIX)]
         if other:
             raise InputError(f"{out} is not empty and holds no {DATASET_JSON} (found {other[0]!r}); refusing to "
                              f"write into it")
@@ -100,6 +100,10 @@ class _Lock:
 def remove_partials(out: Path) -> int:
     """Delete stale ``.tmp-*`` folders/files left by an interrupted run; returns how many."""
     n = 0
+    for p in Path(out).glob(f"{TMP_PREFIX}*"):  # e.g. a dataset.json write cut short
+        if p.is_file():
+            p.unlink(missing_ok=True)
+            n += 1
     for speed_dir in Path(out).glob("speed_*x"):
         for p in list(speed_dir.glob(f"*/{TMP_PREFIX}*")) + list(speed_dir.glob(f"*/*/{TMP_PREFIX}*")):
             if p.is_dir():
@@ -111,7 +115,8 @@ def remove_partials(out: Path) -> int:
 
 
 def dataset_stats(out: Path, jobs: list[SequenceJob]) -> dict[str, Any]:
-    """Per speed and split: sequences, duration (s), events, boxes, boxes per class, bytes (from meta.json)."""
+    """Per speed and split: sequences, duration (s), events, events/s, boxes, boxes per class, bytes and
+    generation_s (sum of the per-sequence wall times in meta.json; parallel runs overlap them)."""
     stats: dict[str, Any] = {}
     total_bytes = 0
     for job in jobs:
@@ -121,7 +126,8 @@ def dataset_stats(out: Path, jobs: list[SequenceJob]) -> dict[str, Any]:
         meta = json.loads((folder / "meta.json").read_text())
         c = meta.get("counts", {})
         s = stats.setdefault(job.speed_name, {}).setdefault(job.split, {
-            "sequences": 0, "duration_s": 0.0, "events": 0, "boxes": 0, "boxes_per_class": {}, "bytes": 0})
+            "sequences": 0, "duration_s": 0.0, "events": 0, "boxes": 0, "boxes_per_class": {}, "bytes": 0,
+            "generation_s": 0.0})
         nbytes = sum(f.stat().st_size for f in folder.iterdir() if f.is_file())
         s["sequences"] += 1
         s["duration_s"] += int(meta["duration_us"]) / 1e6
@@ -130,6 +136,7 @@ def dataset_stats(out: Path, jobs: list[SequenceJob]) -> dict[str, Any]:
         for k, v in c.get("boxes_per_class", {}).items():
             s["boxes_per_class"][k] = s["boxes_per_class"].get(k, 0) + int(v)
         s["bytes"] += nbytes
+        s["generation_s"] += float(meta.get("timings", {}).get("total", 0.0))
         total_bytes += nbytes
     for sp in stats.values():
         for s in sp.values():
