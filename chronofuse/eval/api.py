@@ -173,6 +173,7 @@ def evaluate_streaming(predictions: Any, labels: Any, horizon_us: int = 33333, *
     info = dict(pairs.info)
     if "mean_staleness_us" in info:
         info["mean_staleness_ms"] = info["mean_staleness_us"] / 1000.0
+    info = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in info.items()}  # JSON-safe
     out.update({k: v for k, v in info.items() if k not in out})
     out["config"] = dataclasses.asdict(cfg)
     mh = horizon_us if cfg.motion_horizon_us is None else cfg.motion_horizon_us
@@ -204,7 +205,6 @@ def format_markdown(results: dict[str, Any] | list[tuple[str, dict[str, Any]]]) 
             cells += [f(x.get("sAP")) for x in g[:3]] + ["–"] * (3 - len(g[:3]))
         if stream:
             st = r.get("mean_staleness_ms")
-            cells += [f"{r['in_time']:.3f}" if "in_time" in r else "–",
-                      "–" if st is None or not np.isfinite(st) else f"{st:.2f}"]
+            cells += [f"{r['in_time']:.3f}" if "in_time" in r else "–", "–" if st is None else f"{st:.2f}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
