@@ -5,6 +5,9 @@ processed from t_k on; one worker; whenever it is free at time F it starts the *
 newer than the last one it processed (older pending steps are dropped); if there is none it waits for the next
 step and starts it at its t_k. Step k's output is available at ``start_k + runtime_k``.
 
+As in mtli/sAP's simulated mode, the outputs themselves are the offline ones: a recurrent model's state was
+computed over every step, so dropping a step only changes *which* output is used when, not the outputs.
+
 Runtimes are either measured per step (one value per step of the grid: the processed step's own runtime is used)
 or drawn from a `RuntimeModel` in simulated time: the m-th processed step gets the m-th draw of a generator seeded
 with (seed, sequence name), so results do not depend on dict order or on other sequences.
