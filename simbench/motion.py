@@ -76,6 +76,24 @@ def mat2quat(M: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
+def quat2mat(q: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions w, x, y, z -> (N, 3, 3) rotation matrices."""
+    q = np.asarray(q, np.float64).reshape(-1, 4)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], axis=1)
+
+
+def axis_angle_mat(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations by `angle` (N,) rad about the unit `axis` (3,) (Rodrigues)."""
+    a = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    th = np.atleast_1d(np.asarray(angle, np.float64))[:, None, None]
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
+
+
 def frame_from_forward_up(fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
     """Quaternions (N, 4, wxyz) of frames whose x axis is `fwd` (made orthogonal to `up`) and z axis is `up`."""
     z = up / np.linalg.norm(up, axis=-1, keepdims=True)

@@ -32,11 +32,13 @@ import mujoco  # noqa: E402  (after simbench.render, which sets MUJOCO_GL)
 from chronofuse.errors import InputError
 from simbench import assets as A
 from simbench import labels as L
-from simbench.motion import (CameraRig, DroneTrajectory, FlapCycle, Trajectory, View, bird_trajectory,
-                             flicker_alpha, insect_trajectory)
+from simbench.motion import (CameraRig, DroneTrajectory, FlapCycle, Trajectory, View, axis_angle_mat,
+                             bird_trajectory, flicker_alpha, insect_trajectory, quat2mat)
 from simbench.scenes import CLASS_IDS, SceneConfig, load_scene
 
 GENERATOR_VERSION = "simbench-sequence-1"
+#: rig frame (x forward, y left, z up) -> OpenCV camera frame (x right, y down, z forward)
+_RIG_TO_CV = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 _FAR = np.array([0.0, 0.0, -1.0e4])
 
 
@@ -148,6 +150,9 @@ class SequenceSource:
         self.data = mujoco.MjData(self.model)
         self._scratch = mujoco.MjData(self.model)
         self._index()
+        self._build_keypoint_model()
+        self._static_data = mujoco.MjData(self.model)   # scenery never moves: one kinematics pass for ray casts
+        mujoco.mj_kinematics(self.model, self._static_data)
         self.renderer = FrameRenderer(self.model, self.width, self.height, self.settings)
         self.sampling_stats: dict = {}
 
@@ -334,45 +339,59 @@ class SequenceSource:
         return np.concatenate(parts) if parts else L.boxes_array(0, [])
 
     # ------------------------------------------------------------------------------------------------ sampling
-    def _keypoint_uv(self, t_us: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Key points at `t_us`: (uv (N, 2) px, depth (N,) m, camera R, camera c), scratch state."""
-        d = self._scratch
-        self._set_state(d, t_us, set_rgba=False)
-        R, c = self._cam(d)
-        k = self._keypoints(d)
-        if not len(k):
-            return np.zeros((0, 2)), np.zeros(0), R, c
-        uv, z = self.intr.project((k - c) @ R.T)
-        return uv, z, R, c
+    def _build_keypoint_model(self) -> None:
+        """Per object: rigid-geom bbox corners in the body frame, and per bird wing its hinge and wing-frame corners,
+        so key points at many times are computed in closed form (no MuJoCo state) by `_keypoints_at`."""
+        m = self.model
+        for o in self._objs:
+            root, wings = [], {}
+            for g, c in zip(o.rigid, o.corners):
+                gm = np.zeros(9)
+                mujoco.mju_quat2Mat(gm, m.geom_quat[g])
+                pts = c @ gm.reshape(3, 3).T + m.geom_pos[g]
+                b = int(m.geom_bodyid[g])
+                if b == o.body_id:
+                    root.append(pts)
+                else:  # a wing body (child of the object body, identity orientation, one hinge)
+                    wings.setdefault(b, []).append(pts)
+            o.kp_root = np.concatenate(root) if root else np.zeros((0, 3))
+            o.kp_wings = []
+            for b, parts in sorted(wings.items()):
+                j = int(m.body_jntadr[b])
+                o.kp_wings.append((m.body_pos[b].copy(), m.jnt_axis[j].copy(), np.concatenate(parts)))
 
-    def _inside(self, uv: np.ndarray, margin: float = 2.0) -> np.ndarray:
-        uv = np.nan_to_num(uv, nan=-1e9)
-        return ((uv[:, 0] > -margin) & (uv[:, 0] < self.width + margin) & (uv[:, 1] > -margin)
-                & (uv[:, 1] < self.height + margin))
+    def _keypoints_at(self, t_us: np.ndarray) -> np.ndarray:
+        """World key points (T, P, 3) of all objects at times `t_us` (closed form, vectorised)."""
+        to = self.speed * np.asarray(t_us, np.float64) * 1e-6
+        out = []
+        for o in self._objs:
+            pos, _, _, quat = o.traj.state(to)
+            R = quat2mat(quat)
+            Rt = R.transpose(0, 2, 1)
+            out.append(pos[:, None] + o.kp_root @ Rt)
+            if o.kp_wings:
+                ang = o.flap.angle(to)
+                for off, axis, pts in o.kp_wings:
+                    Rw = axis_angle_mat(axis, ang)
+                    local = off + pts @ Rw.transpose(0, 2, 1)
+                    out.append(pos[:, None] + local @ Rt)
+        if not out:
+            return np.zeros((len(to), 0, 3))
+        return np.concatenate(out, axis=1)
 
-    def _displacement(self, ref, t1: int, bg) -> float:
-        """Max image displacement (px) of key points between the reference state `ref` and time `t1`."""
-        uv0, z0, _, _ = ref
-        uv1, z1, R1, c1 = self._keypoint_uv(t1)
-        best = 0.0
-        if len(uv0):
-            ok = (z0 > 1e-3) & (z1 > 1e-3) & (self._inside(uv0) | self._inside(uv1))
-            if ok.any():
-                best = float(np.max(np.linalg.norm(uv1[ok] - uv0[ok], axis=1)))
-        if bg is not None:
-            pts, dirs, uv_ref = bg
-            uvs = []
-            if len(pts):
-                uvs.append(self.intr.project((pts - c1) @ R1.T)[0])
-            if len(dirs):
-                uvs.append(self.intr.project(dirs @ R1.T)[0])
-            disp = np.linalg.norm(np.concatenate(uvs) - uv_ref, axis=1)
-            best = max(best, float(np.max(np.where(np.isfinite(disp), disp, 1e9))))
-        return best
+    def _camera_at(self, t_us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rig cameras at times `t_us`: (R (T, 3, 3), c (T, 3)) with p_cv = R @ (p - c)."""
+        pos, rot = self.rig.pose(np.asarray(t_us, np.float64) * 1e-6)
+        return _RIG_TO_CV @ rot.as_matrix().transpose(0, 2, 1), pos
 
-    def _background_points(self, ref) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _project_many(self, R: np.ndarray, c: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """(T, P, 2) px of world points `pts` (T, P, 3) or (P, 3); NaN where behind the camera."""
+        if pts.ndim == 2:
+            pts = np.broadcast_to(pts, (len(R),) + pts.shape)
+        return self.intr.project((pts - c[:, None]) @ R.transpose(0, 2, 1))[0]
+
+    def _background_points(self, R: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Scenery points hit by a 12x9 grid of camera rays (static geoms only) and directions of sky rays."""
-        _, _, R, c = ref
         us = np.linspace(0.5, self.width - 0.5, 12)
         vs = np.linspace(0.5, self.height - 0.5, 9)
         uu, vv = (a.ravel() for a in np.meshgrid(us, vs))
@@ -384,14 +403,46 @@ class SequenceSource:
         n = len(rays)
         gid = np.zeros(n, np.int32)
         dist = np.zeros(n, np.float64)
-        mujoco.mj_multiRay(self.model, self._scratch, c, rays.ravel().copy(), group, 1, -1, gid, dist, None, n, 1e4)
+        mujoco.mj_multiRay(self.model, self._static_data, c, rays.ravel().copy(), group, 1, -1, gid, dist, None, n,
+                           1e4)
         hit = dist >= 0
         uv = np.stack([uu, vv], axis=1)
         return c + rays[hit] * dist[hit, None], rays[~hit], np.concatenate([uv[hit], uv[~hit]])
 
+    def _max_disp(self, t0: int, cand: np.ndarray, moving_cam: bool) -> np.ndarray:
+        """Max image displacement (px) of any key point between t0 and each candidate time (vector)."""
+        times = np.concatenate([[t0], cand])
+        R, c = self._camera_at(times)
+        disp = np.zeros(len(cand))
+        kp = self._keypoints_at(times)
+        if kp.shape[1]:
+            uv = self._project_many(R, c, kp)
+            ok = np.isfinite(uv).all(axis=-1)
+            m = 2.0
+            inside = ok & (uv[..., 0] > -m) & (uv[..., 0] < self.width + m) & (uv[..., 1] > -m) \
+                & (uv[..., 1] < self.height + m)
+            d = np.linalg.norm(uv[1:] - uv[:1], axis=-1)
+            valid = ok[1:] & ok[:1] & (inside[1:] | inside[:1])
+            disp = np.max(np.where(valid, d, 0.0), axis=1)
+        if moving_cam:
+            pts, dirs, uv_ref = self._background_points(R[0], c[0])
+            parts = []
+            if len(pts):
+                parts.append(self._project_many(R[1:], c[1:], pts))
+            if len(dirs):
+                parts.append(self._project_many(R[1:], np.zeros_like(c[1:]), dirs))
+            d = np.linalg.norm(np.concatenate(parts, axis=1) - uv_ref[None], axis=-1)
+            disp = np.maximum(disp, np.max(np.where(np.isfinite(d), d, 1e9), axis=1))
+        return disp
+
     def sample_times(self, lambda_px: float = 1.0, min_hz: float = 30.0, max_hz: float = 10000.0,
                      flicker_steps: int = 8) -> Iterator[int]:
-        """Adaptive render times (µs): strictly increasing, first 0, last `duration_us` (see module docstring)."""
+        """Adaptive render times (µs): strictly increasing, first 0, last `duration_us` (see module docstring).
+
+        Each step is the largest dt in [1/max_hz, 1/min_hz] (and <= 1/(flicker_steps k f_flicker)) such that
+        the key-point displacement stays <= `lambda_px` at dt and at every smaller time of a 24-point ladder
+        (geometric from 1/max_hz, then refined linearly), checked from the exact closed-form state.
+        """
         lam = _check_pos("lambda_px", lambda_px)
         min_hz = _check_pos("min_hz", min_hz)
         max_hz = _check_pos("max_hz", max_hz)
@@ -406,24 +457,29 @@ class SequenceSource:
         stats = {"n": 1, "forced_by_max_hz": 0, "lambda_px": lam, "min_hz": min_hz, "max_hz": max_hz,
                  "flicker_steps": flicker_steps, "dt_max_us": dt_max, "dt_min_us": dt_min}
         self.sampling_stats = stats
-        t, dt = 0, min(dt_max, 1000)
-        yield 0
         D = self.duration_us
+        t = 0
+        yield 0
         while t < D:
-            ref = self._keypoint_uv(t)
-            bg = self._background_points(ref) if moving_cam else None
-            dt = min(dt_max, 2 * dt)
-            while True:
-                t1 = min(t + dt, D)
-                disp = self._displacement(ref, t1, bg)
-                if disp <= lam and t1 - t >= 2:
-                    disp = max(disp, self._displacement(ref, (t + t1) // 2, bg))
-                if disp <= lam:
-                    break
-                if dt <= dt_min:
-                    stats["forced_by_max_hz"] += 1
-                    break
-                dt = max(dt_min, min(dt - 1, int(dt * 0.9 * lam / disp)))
+            hi = min(dt_max, D - t)
+            lo = min(dt_min, hi)
+            ladder = np.unique(np.round(np.geomspace(lo, hi, 24)).astype(np.int64)) if hi > lo else np.array([hi])
+            ok = self._max_disp(t, t + ladder, moving_cam) <= lam
+            k = len(ladder) if ok.all() else int(np.argmin(ok))  # first failure
+            if k == 0:
+                dt = lo
+                stats["forced_by_max_hz"] += int(lo == dt_min or lo < hi)
+            elif k == len(ladder):
+                dt = int(ladder[-1])
+            else:  # refine linearly between the last pass and the first failure
+                a, b = int(ladder[k - 1]), int(ladder[k])
+                fine = np.unique(np.linspace(a, b, 10).round().astype(np.int64))[1:-1]
+                dt = a
+                if len(fine):
+                    okf = self._max_disp(t, t + fine, moving_cam) <= lam
+                    j = len(fine) if okf.all() else int(np.argmin(okf))
+                    if j:
+                        dt = int(fine[j - 1])
             t = min(t + dt, D)
             stats["n"] += 1
             yield t

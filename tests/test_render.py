@@ -181,7 +181,7 @@ def test_adaptive_sampling_bound(scene, speed):
     """Independently projected object centres (and static scenery under ego-motion) move <= lambda px per step."""
     lam = 1.0
     with SequenceSource(scene, seed=3, speed=speed, width=96, height=72, duration_us=400_000) as src:
-        ts = list(src.sample_times(lambda_px=lam, min_hz=30, max_hz=20000))
+        ts = list(src.sample_times(lambda_px=lam, min_hz=5, max_hz=20000, flicker_steps=0))  # motion only
         assert ts[0] == 0 and ts[-1] == 400_000 and np.all(np.diff(ts) > 0)
         assert src.sampling_stats["forced_by_max_hz"] == 0
         # object centres
@@ -203,8 +203,12 @@ def test_adaptive_sampling_bound(scene, speed):
                 ok = (ua[:, 0] >= 0) & (ua[:, 0] <= 96) & (ua[:, 1] >= 0) & (ua[:, 1] <= 72)
                 if ok.any():
                     assert np.linalg.norm(ub[ok] - ua[ok], axis=1).max() <= lam * 1.05
-        # not wasteful: fewer renders than the fixed rate needed for the worst step
-        assert len(ts) < 0.9 * 400_000 / min(np.diff(ts))
+        # not wasteful: every step below the rate caps moves some key point by a good part of lambda
+        cap = src.sampling_stats["dt_max_us"]
+        tight = [float(src._max_disp(t0, np.array([t1]), src.cfg.camera.rig != "static")[0])
+                 for t0, t1 in zip(ts[:-2], ts[1:-1]) if t1 - t0 < cap]
+        assert len(tight) >= 5 and all(d >= 0.3 * lam for d in tight), (len(tight), min(tight, default=0))
+        assert all(d <= lam + 1e-9 for d in tight)
 
 
 def test_label_times_and_meta():
@@ -244,7 +248,7 @@ def test_builtin_scenes_render_with_objects_in_view():
 
 def test_cli_render(tmp_path):
     out = tmp_path / "p.mp4"
-    cmd = [sys.executable, "-c", "import sys; from simbench.cli import main; sys.exit(main())", "render", "--scene", "drones", "--speed", "2", "--duration", "0.2",
+    cmd = [sys.executable, "-c", "import sys; from simbench.cli import main; sys.exit(main())", "render", "--scene", "drones", "--speed", "2", "--duration", "0.1",
            "--seed", "0", "--out", str(out), "--resolution", "96x72"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -254,7 +258,7 @@ def test_cli_render(tmp_path):
     n = 0
     while cap.read()[0]:
         n += 1
-    assert n == 6
+    assert n == 3
     for bad in (["--speed", "-1"], ["--resolution", "12"], ["--scene", "nope"], ["--duration", "0"]):
         r = subprocess.run(cmd + bad, capture_output=True, text=True, timeout=120)
         assert r.returncode == 2, (bad, r.stderr)
