@@ -116,7 +116,8 @@ class InterceptEnv(gym.Env):
     Terminated on capture (range < `capture_radius_m`, 0.2 m, at any time within the step: closest approach of
     the relative motion sampled at `substeps` points per step) or on a crash (altitude < 0.05 m or the path crosses
     a building, tree or bush). Truncated at `time_limit_s` (default 4 s). ``info``: ``capture``, ``crash``,
-    ``time_to_intercept_s`` (NaN without capture), ``min_range_m`` (miss distance), ``range_m``, ``t_us``.
+    ``time_to_intercept_s`` (s, the first substep within the capture radius; None without capture),
+    ``min_range_m`` (miss distance: minimum range over the episode), ``range_m``, ``t_us``.
 
     ## Arguments
     ``gymnasium.make("simbench/Intercept-v0", scene="intercept", speed=1.0, width=128, height=96,
@@ -200,12 +201,13 @@ class InterceptEnv(gym.Env):
         scene_seed = int(self.np_random.integers(0, 2**31 - 1))
         if options and "scene_seed" in options:
             scene_seed = int(options["scene_seed"])
-        self.close()
-        dur = self.time_limit_us + 2 * self.stride_us
-        with lazy_renderer():
-            self._src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
-                                       height=self.height, duration_us=dur)
-        self._collider = W.SceneryCollider(self._src.model, _static_group())
+        if self._src is None or self._src.seed != scene_seed:  # same scene: closed-form state, exact reuse
+            self.close()
+            dur = self.time_limit_us + 2 * self.stride_us
+            with lazy_renderer():
+                self._src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
+                                           height=self.height, duration_us=dur)
+            self._collider = W.SceneryCollider(self._src.model, _static_group())
         intr = self._src.intr
         self._intr = (intr.fx, intr.fy, intr.cx, intr.cy)
         meta = self._src.meta["objects"][0]
@@ -224,7 +226,7 @@ class InterceptEnv(gym.Env):
         self._range = self._true_range(0)
         self._min_range = self._range
         self._capture = self._crash = False
-        self._tti = float("nan")
+        self._tti: float | None = None
         self.detector.reset()
         if self.render_events:
             self._sim = EventSimulator(self.height, self.width, self.dvs, seed=int(self.np_random.integers(2**31)))

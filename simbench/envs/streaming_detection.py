@@ -7,7 +7,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import time  # noqa: E402
-from collections import deque  # noqa: E402
+from collections import OrderedDict, deque  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -144,7 +144,7 @@ class _OnTheFly:
         return self.src.render(int(t_us), rgb=True).rgb
 
     def close(self) -> None:
-        self.src.close()
+        pass  # the source is owned (and cached across resets) by the env
 
 
 class _FromDataset:
@@ -200,7 +200,8 @@ class StreamingDetectionEnv(gym.Env):
     against a scene that has already moved on (Gymnasium's `DelayObservation` only delays whole steps).
 
     ## Action Space
-    ``Dict``: ``boxes`` ``Box(-1e4, 1e4, (K, 4), float32)`` x, y, w, h px (top-left corner); ``scores``
+    ``Dict``: ``boxes`` ``Box((K, 4), float32)`` x, y, w, h px (top-left corner; x, y in ±1e4, w, h in
+    [0, 1e4]); ``scores``
     ``Box(0, 1, (K,), float32)``; ``classes`` ``MultiDiscrete([3] * K)`` (0 drone, 1 bird, 2 insect);
     ``count`` ``Discrete(K + 1)``: the first ``count`` rows are the detections, the rest is ignored. K =
     `max_boxes` (default 16). Use `simbench.envs.agents.boxes_to_action` to build one from `BBOX_DTYPE` boxes.
@@ -245,6 +246,8 @@ class StreamingDetectionEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    #: scenes (SequenceSource, with their GL contexts) kept for reuse across resets
+    SOURCE_CACHE = 3
 
     def __init__(self, scene: Any = "mixed", speed: float = 1.0, width: int = 128, height: int = 96,
                  duration_us: int = 2_000_000, stride_us: int = STRIDE_US, window_us: int | None = None,
@@ -280,8 +283,9 @@ class StreamingDetectionEnv(gym.Env):
             raise InputError("max_boxes must be >= 1")
         self.render_mode = render_mode
         K = self.K
+        low = np.tile(np.array([-_BOX_LIM, -_BOX_LIM, 0.0, 0.0], np.float32), (K, 1))
         self.action_space = spaces.Dict({
-            "boxes": spaces.Box(-_BOX_LIM, _BOX_LIM, (K, 4), np.float32),
+            "boxes": spaces.Box(low, np.full((K, 4), _BOX_LIM, np.float32), (K, 4), np.float32),
             "scores": spaces.Box(0.0, 1.0, (K,), np.float32),
             "classes": spaces.MultiDiscrete([self.num_classes] * K),
             "count": spaces.Discrete(K + 1),
@@ -291,12 +295,15 @@ class StreamingDetectionEnv(gym.Env):
             "t_us": spaces.Box(0, 2**62, (1,), np.int64),
         })
         self._data = None
+        self._sources: OrderedDict = OrderedDict()
 
     # ------------------------------------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = dict(options or {})
-        self.close()
+        if self._data is not None:
+            self._data.close()
+            self._data = None
         scene_seed = int(self.np_random.integers(0, 2**31 - 1))
         sim_seed = int(self.np_random.integers(0, 2**31 - 1))
         if "dataset" in options:
@@ -315,8 +322,14 @@ class StreamingDetectionEnv(gym.Env):
             from simbench.sequence import SequenceSource
 
             scene_seed = int(options.get("scene_seed", scene_seed))
-            src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
-                                 height=self.height, duration_us=self.duration_us, label_hz=self.label_hz)
+            # the last few scenes are kept: a scene's state is a closed-form function of t, so reuse is exact
+            src = self._sources.pop(scene_seed, None)
+            if src is None:
+                src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
+                                     height=self.height, duration_us=self.duration_us, label_hz=self.label_hz)
+            self._sources[scene_seed] = src
+            while len(self._sources) > self.SOURCE_CACHE:
+                self._sources.popitem(last=False)[1].close()
             self._data = _OnTheFly(src, self.dvs, sim_seed, self.lambda_px)
             self._name = f"{src.cfg.name}_seed{scene_seed}_k{self.speed:g}"
             end_us = self._data.duration_us
@@ -423,7 +436,12 @@ class StreamingDetectionEnv(gym.Env):
             img[..., 2] = np.clip(h[:10].sum(0) * 40, 0, 255)
         return draw_boxes(img, self._data.labels(self._t), self._last_pred)
 
+    def _close_source(self) -> None:
+        while self._sources:
+            self._sources.popitem()[1].close()
+
     def close(self):
         if self._data is not None:
             self._data.close()
             self._data = None
+        self._close_source()
