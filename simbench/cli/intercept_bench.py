@@ -6,6 +6,7 @@
 Agents (all the same PN pursuer, N = 3, `simbench.envs.agents.PNAgent`; they differ in what they see):
   gt            ground truth at t (zero latency)                      -- no events rendered
   gt-delayed    ground truth of t − Δ, available at t (latency Δ)      -- no events rendered
+  gt-delayed-kalman  the same, extrapolated by Δ with the Kalman baseline  -- no events rendered
   rvt           RVT checkpoint, latency Δ, boxes describe t_k          -- events rendered
   rvt-kalman    RVT + Kalman extrapolation by Δ (chronofuse.baselines) -- events rendered
   chronofuse    ChronoFuse checkpoint, latency Δ, boxes describe t_k+Δ -- events rendered
@@ -28,9 +29,10 @@ import numpy as np
 from chronofuse.errors import InputError
 from chronofuse.io import atomic_write_bytes, atomic_write_json
 
-AGENTS = ("gt", "gt-delayed", "rvt", "rvt-kalman", "chronofuse")
+AGENTS = ("gt", "gt-delayed", "gt-delayed-kalman", "rvt", "rvt-kalman", "chronofuse")
 LEARNED = {"rvt": "rvt", "rvt-kalman": "rvt", "chronofuse": "chronofuse"}
 DESCRIPTIONS = {"gt": "(a) PN + ground truth at t", "gt-delayed": "(b) PN + ground truth delayed by Δ",
+                "gt-delayed-kalman": "(b') PN + GT delayed by Δ + Kalman to t_k+Δ",
                 "rvt": "(c) PN + RVT (latency Δ)", "rvt-kalman": "(d) PN + RVT + Kalman to t_k+Δ",
                 "chronofuse": "(e) PN + ChronoFuse (predicts t_k+Δ)"}
 
@@ -74,6 +76,8 @@ def _detector(agent: str, delta_us: int, ckpt: Path | None, device: str):
         return GroundTruthDetector(0, 0)
     if agent == "gt-delayed":
         return GroundTruthDetector(delta_us, 0)
+    if agent == "gt-delayed-kalman":
+        return KalmanDetector(GroundTruthDetector(delta_us, 0), delta_us)
     if agent == "rvt":
         return ModelDetector(ckpt, latency_us=delta_us, horizon_us=0, device=device)
     if agent == "rvt-kalman":
