@@ -297,8 +297,8 @@ class SequenceSource:
             kept, reason = L.keep_box(tight[i], int(vis[i]), vf, tr, self.cfg.labels)
             out.append({
                 "track_id": o.spec.track_id, "class_id": CLASS_IDS[o.spec.cls], "class_name": o.spec.cls,
-                "archetype": o.spec.archetype, "t_us": t_us, "box": [float(v) for v in tight[i]],
-                "amodal_box": [float(v) for v in amodal[i][0]], "visible_px": int(vis[i]),
+                "archetype": o.spec.archetype, "t_us": t_us, "box": _box_or_none(tight[i]),
+                "amodal_box": _box_or_none(amodal[i][0]), "visible_px": int(vis[i]),
                 "unoccluded_px": int(alone[i]), "visible_fraction": vf, "truncation": tr, "kept": kept,
                 "reason": reason, "position_cam_m": p_cam.tolist(), "velocity_cam_mps": p_cam_v.tolist(),
                 "position_world_m": pos[0].tolist(), "velocity_world_mps": vel_world.tolist(),
@@ -306,26 +306,24 @@ class SequenceSource:
         return out
 
     def _cam_frame_velocity(self, i: int, t_us: int, camera_pose) -> np.ndarray:
+        """Velocity (m/s) of object i in the camera frame: central difference (±50 µs) of its camera-frame position
+        (includes the camera's own translation and rotation; a `camera_pose` override is held fixed)."""
         o = self._objs[i]
         h = 50
-        ps = []
-        for tt in (max(t_us - h, 0), t_us + h):
-            pos, _, _, _ = o.traj.state(self.speed * tt * 1e-6)
-            if camera_pose is None:
-                cpos, crot = self.rig.pose(tt * 1e-6)
-                Rc = crot.as_matrix()[0] * np.array([1, 1, 1])
-                # rig frame (x fwd, y left, z up) -> OpenCV camera (x right, y down, z fwd)
-                M = np.array([[0, -1, 0], [0, 0, -1], [1, 0, 0]], float)
-                ps.append(M @ Rc.T @ (pos[0] - cpos[0]))
-            else:
-                R, c = self._cam(self.data)
-                ps.append(R @ (pos[0] - c))
-        return (ps[1] - ps[0]) / ((t_us + h - max(t_us - h, 0)) * 1e-6)
+        ta, tb = max(t_us - h, 0), t_us + h
+        pos, _, _, _ = o.traj.state(self.speed * np.array([ta, tb]) * 1e-6)
+        if camera_pose is None:
+            R, c = self._camera_at(np.array([ta, tb]))
+        else:
+            R0, c0 = self._cam(self.data)
+            R, c = np.stack([R0, R0]), np.stack([c0, c0])
+        p = np.einsum("tij,tj->ti", R, pos - c)
+        return (p[1] - p[0]) / ((tb - ta) * 1e-6)
 
     def labels(self, t_us: int, camera_pose=None) -> np.ndarray:
         """`BBOX_DTYPE` boxes at `t_us` (tight segmentation boxes passing the drop rules), by track id."""
-        rows = [(np.array(d["box"]), d["class_id"], d["track_id"]) for d in self._label_all(t_us, camera_pose)
-                if d["kept"]]
+        rows = [(np.array(d["box"], np.float64), d["class_id"], d["track_id"])
+                for d in self._label_all(t_us, camera_pose) if d["kept"]]
         return L.boxes_array(int(t_us), rows)
 
     def label_details(self, t_us: int, camera_pose=None) -> list[dict]:
@@ -517,6 +515,8 @@ class SequenceSource:
                                                                                "motion"]},
             "speed": self.speed, "duration_us": self.duration_us, "label_hz": self.label_hz,
             "camera": {"intrinsics": self.intr.to_dict(), **self.rig.describe(),
+                       "base_position_m": self.rig.base()[0].tolist(),
+                       "base_quat_wxyz": A_quat(self.rig.base()[1]).tolist(),
                        "frame": "OpenCV camera frame for 3D labels: x right, y down, z forward"},
             "objects": objs, "light": self.light, "scenery_counts": self.scenery.counts,
             "render": {"width": self.width, "height": self.height, "shadows": self.settings.shadows,
@@ -545,6 +545,11 @@ class SequenceSource:
             self.close()
         except Exception:  # noqa: BLE001
             pass
+
+
+def _box_or_none(b: np.ndarray) -> list[float] | None:
+    """[x, y, w, h] floats, or None when the box does not exist (object not visible / behind the camera)."""
+    return [float(v) for v in b] if np.all(np.isfinite(b)) else None
 
 
 def A_quat(rot) -> np.ndarray:
