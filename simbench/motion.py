@@ -94,8 +94,9 @@ def axis_angle_mat(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
 
 
-def frame_from_forward_up(fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """Quaternions (N, 4, wxyz) of frames whose x axis is `fwd` (made orthogonal to `up`) and z axis is `up`."""
+def frame_from_forward_up(fwd: np.ndarray, up: np.ndarray, as_matrix: bool = False) -> np.ndarray:
+    """Quaternions (N, 4, wxyz) -- or rotation matrices (N, 3, 3) -- of frames whose x axis is `fwd` (made
+    orthogonal to `up`) and z axis is `up`."""
     z = up / np.linalg.norm(up, axis=-1, keepdims=True)
     x = fwd - np.sum(fwd * z, axis=-1, keepdims=True) * z
     nx = np.linalg.norm(x, axis=-1, keepdims=True)
@@ -103,7 +104,8 @@ def frame_from_forward_up(fwd: np.ndarray, up: np.ndarray) -> np.ndarray:
     fallback /= np.maximum(np.linalg.norm(fallback, axis=-1, keepdims=True), 1e-12)
     x = np.where(nx > 1e-9, x / np.maximum(nx, 1e-12), fallback)
     y = _cross(z, x)
-    return mat2quat(np.stack([x, y, z], axis=-1))
+    M = np.stack([x, y, z], axis=-1)
+    return M if as_matrix else mat2quat(M)
 
 
 @dataclass
@@ -137,7 +139,9 @@ def sample_waypoint(rng: np.random.Generator, view: View, size_m: float, ang_deg
 class Trajectory:
     """Base class: `state(t)` for object time t (s, array) -> (pos, vel, acc, quat) with shapes (N,3),(N,3),(N,3),(N,4)."""
 
-    def state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def state(self, t: np.ndarray, as_matrix: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Position (m), velocity (m/s), acceleration (m/s²) in object time, and orientation (quaternion wxyz, or
+        rotation matrix body -> world with `as_matrix`)."""
         raise NotImplementedError
 
     def describe(self) -> dict:
@@ -181,7 +185,7 @@ class DroneTrajectory(Trajectory):
         self.yaw = np.concatenate([[yaw0], np.arctan2(dirs[:, 1], dirs[:, 0])])
         self.yaw = np.unwrap(self.yaw)
 
-    def state(self, t):
+    def state(self, t, as_matrix: bool = False):
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
         i = np.clip(np.searchsorted(self.move_start, t, side="right") - 1, -1, len(self.move_T) - 1)
         # before the first move: at wps[0]
@@ -206,8 +210,7 @@ class DroneTrajectory(Trajectory):
         yaw = np.where(i >= 0, self.yaw[a_idx] + s * (self.yaw[b_idx] - self.yaw[a_idx]), self.yaw[0])
         fwd = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=-1)
         up = acc + np.array([0.0, 0.0, G])
-        quat = frame_from_forward_up(fwd, up)
-        return pos, vel, acc, quat
+        return pos, vel, acc, frame_from_forward_up(fwd, up, as_matrix)
 
     def describe(self):
         return {"kind": "drone_min_jerk", "n_waypoints": int(len(self.wps)), "vmax_mps": self.limits[0],
@@ -237,7 +240,7 @@ class BSplineTrajectory(Trajectory):
         acc = sum(bk * pk for bk, pk in zip(ddb, P)) / self.h**2
         return pos, vel, acc
 
-    def state(self, t):
+    def state(self, t, as_matrix: bool = False):
         pos, vel, acc = self.kin(t)
         if self.bank:
             # bank into the turn: up = g z + horizontal lateral acceleration (coordinated turn)
@@ -249,8 +252,7 @@ class BSplineTrajectory(Trajectory):
             up = a_lat + np.array([0.0, 0.0, G])
         else:
             up = np.tile([0.0, 0.0, 1.0], (len(pos), 1))
-        quat = frame_from_forward_up(vel, up)
-        return pos, vel, acc, quat
+        return pos, vel, acc, frame_from_forward_up(vel, up, as_matrix)
 
     def describe(self):
         return {"kind": self.kind, "n_control_points": int(len(self.ctrl)), "knot_spacing_s": self.h}

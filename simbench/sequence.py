@@ -33,7 +33,7 @@ from chronofuse.errors import InputError
 from simbench import assets as A
 from simbench import labels as L
 from simbench.motion import (CameraRig, DroneTrajectory, FlapCycle, Trajectory, View, axis_angle_mat,
-                             bird_trajectory, flicker_alpha, insect_trajectory, quat2mat)
+                             bird_trajectory, flicker_alpha, insect_trajectory)
 from simbench.scenes import CLASS_IDS, SceneConfig, load_scene
 
 GENERATOR_VERSION = "simbench-sequence-1"
@@ -363,8 +363,7 @@ class SequenceSource:
         to = self.speed * np.asarray(t_us, np.float64) * 1e-6
         out = []
         for o in self._objs:
-            pos, _, _, quat = o.traj.state(to)
-            R = quat2mat(quat)
+            pos, _, _, R = o.traj.state(to, as_matrix=True)
             Rt = R.transpose(0, 2, 1)
             out.append(pos[:, None] + o.kp_root @ Rt)
             if o.kp_wings:

@@ -263,3 +263,18 @@ def test_cli_render(tmp_path):
         r = subprocess.run(cmd + bad, capture_output=True, text=True, timeout=120)
         assert r.returncode == 2, (bad, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_closed_form_keypoints_match_mujoco_kinematics():
+    """The sampler's vectorised key points and cameras equal MuJoCo's kinematics of the rendered state."""
+    with SequenceSource("mixed", seed=2, speed=1.5, width=64, height=48, duration_us=1_000_000) as src:
+        birds = replace(load_scene("birds"), camera=CameraConfig(rig="handheld"))
+        with SequenceSource(birds, seed=1, speed=2.0, width=64, height=48, duration_us=1_000_000) as src2:
+            for s in (src, src2):
+                for t in (0, 123_457, 777_777):
+                    s._set_state(s.data, t)
+                    np.testing.assert_allclose(s._keypoints_at(np.array([t]))[0], s._keypoints(s.data), atol=1e-9)
+                    R, c = s._camera_at(np.array([t]))
+                    R2, c2 = s._cam(s.data)
+                    np.testing.assert_allclose(R[0], R2, atol=1e-9)
+                    np.testing.assert_allclose(c[0], c2, atol=1e-9)
