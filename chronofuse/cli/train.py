@@ -1,8 +1,8 @@
 """`chronofuse train`: train a streaming detector (rvt / ft-only / chronofuse / chronofuse-nores).
 
-Times are given in ms and converted to integer µs rounding half up. Works under
-``torchrun --nproc_per_node N -m chronofuse.cli.train_entry`` style launches as well as plainly: torchrun sets
-WORLD_SIZE/RANK and the run joins the process group (gloo on CPU, nccl on CUDA); --batch-size is per process.
+Times are given in ms and converted to integer µs rounding half up. Multi-process:
+``torchrun --nproc_per_node N -m chronofuse.cli.train --data ... --out ...`` (torchrun sets WORLD_SIZE/RANK and the
+run joins the process group: gloo on CPU, nccl on CUDA); --batch-size is per process.
 """
 
 from __future__ import annotations

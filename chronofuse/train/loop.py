@@ -174,15 +174,12 @@ def _train(cfg: TrainConfig, out: Path, ckpt: dict | None, stop_at: int | None, 
     import random
     random.seed(cfg.seed)
 
-    train_seqs = open_sequences(cfg.data_dir, cfg.format, cfg.split, cfg.speeds)
-    num_classes = cfg.num_classes
-    model = None
-    if num_classes is None:
-        num_classes = SequenceSet(train_seqs, cfg.data).num_classes()
-        cfg.num_classes = num_classes
+    train_set = SequenceSet(open_sequences(cfg.data_dir, cfg.format, cfg.split, cfg.speeds), cfg.data)
+    if cfg.num_classes is None:
+        cfg.num_classes = train_set.num_classes()
+    num_classes = int(cfg.num_classes)
     model = _build_model(cfg, num_classes).to(device)
-    cfg.data.pad_multiple = int(model.input_size_multiple)
-    train_set = SequenceSet(train_seqs, cfg.data)
+    cfg.data.pad_multiple = int(model.input_size_multiple)  # the sets share cfg.data: batches padded once
     val_set = None
     if cfg.val_split:
         try:

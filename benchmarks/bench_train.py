@@ -1,0 +1,99 @@
+"""Training throughput of the ChronoFuse pipeline on CPU (issue 5, item 5: training part).
+
+Measures full training iterations — mixed batch (histograms, augmentation, padding) → L recurrent steps → YOLOX
+loss → backward → clipped AdamW step — on a synthetic 320×240 toy dataset (chronofuse.data.synthetic), with a fixed
+number of torch threads. A "sample" is one input window (one batch row at one step): samples/s = B·L / s per
+iteration. Reports the median over the timed iterations (after warm-up) and the share spent building batches.
+
+    .venv/bin/python benchmarks/bench_train.py                     # nano + tiny, rvt + chronofuse, B=4, L=5
+    .venv/bin/python benchmarks/bench_train.py --sizes nano --iters 5 --json results/bench_train.json
+
+Numbers on a shared machine are noisy: compare rows measured in the same run (e.g. chronofuse vs rvt).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from chronofuse.data import DataConfig, MixedBatcher, SequenceSet, open_sequences  # noqa: E402
+from chronofuse.data.synthetic import write_toy_dataset  # noqa: E402
+from chronofuse.models import build_model, count_parameters  # noqa: E402
+from chronofuse.train.loop import batch_loss, run_steps  # noqa: E402
+
+
+def bench(size: str, variant: str, seqs: SequenceSet, batch: int, seq_len: int, warmup: int, iters: int) -> dict:
+    torch.manual_seed(0)
+    model = build_model(size, variant, num_classes=3)
+    seqs.cfg.pad_multiple = model.input_size_multiple
+    batcher = MixedBatcher(seqs, batch, seq_len, future=model.future_targets, seed=0)
+    opt = torch.optim.AdamW(model.parameters(), lr=2e-4)
+    dev = torch.device("cpu")
+    state, times, data_times = None, [], []
+    for i in range(warmup + iters):
+        t0 = time.perf_counter()
+        b = batcher.next_batch()
+        t1 = time.perf_counter()
+        out, new_state = run_steps(model, b, state, dev)
+        loss, _, _ = batch_loss(model, out, b, model.future_targets, dev)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        state = new_state.detach()
+        t2 = time.perf_counter()
+        if i >= warmup:
+            times.append(t2 - t0)
+            data_times.append(t1 - t0)
+    med = statistics.median(times)
+    return {"size": size, "variant": variant, "params": count_parameters(model), "batch": batch, "seq_len": seq_len,
+            "iter_s_median": med, "samples_per_s": batch * seq_len / med,
+            "data_share": statistics.median(data_times) / med, "iters": iters}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", nargs="+", default=["nano", "tiny"])
+    ap.add_argument("--variants", nargs="+", default=["rvt", "chronofuse"])
+    ap.add_argument("--height", type=int, default=240)
+    ap.add_argument("--width", type=int, default=320)
+    ap.add_argument("--batch-size", type=int, default=4)
+    ap.add_argument("--seq-len", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--warmup", type=int, default=1)
+    ap.add_argument("--iters", type=int, default=2)
+    ap.add_argument("--json", type=Path, default=None, help="also write the results here")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = write_toy_dataset(Path(tmp), splits={"train": 2}, height=args.height, width=args.width,
+                                 duration_us=1_000_000, n_objects=3)
+        seqs = SequenceSet(open_sequences(root, split="train"), DataConfig())
+        rows = []
+        for size in args.sizes:
+            for variant in args.variants:
+                r = bench(size, variant, seqs, args.batch_size, args.seq_len, args.warmup, args.iters)
+                rows.append(r)
+                print(f"{size:5s} {variant:17s} params {r['params'] / 1e6:6.3f} M  {r['samples_per_s']:7.2f} samples/s"
+                      f"  ({r['iter_s_median']:.3f} s/iter, B={r['batch']} L={r['seq_len']}, "
+                      f"data {100 * r['data_share']:.0f}%)", flush=True)
+    res = {"benchmark": "train_throughput", "height": args.height, "width": args.width, "threads": args.threads,
+           "torch": torch.__version__, "machine": platform.processor() or platform.machine(), "results": rows}
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(res, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
