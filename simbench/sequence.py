@@ -203,7 +203,7 @@ class SequenceSource:
             cq = A_quat(crot)
             cpos = cpos[0]
         else:
-            cpos, cq = np.asarray(camera_pose[0], float), np.asarray(camera_pose[1], float)
+            cpos, cq = _check_camera_pose(camera_pose)
         data.qpos[self._rig_qadr:self._rig_qadr + 3] = cpos
         data.qpos[self._rig_qadr + 3:self._rig_qadr + 7] = cq
         mujoco.mj_kinematics(self.model, data)
@@ -544,6 +544,21 @@ class SequenceSource:
             self.close()
         except Exception:  # noqa: BLE001
             pass
+
+
+def _check_camera_pose(camera_pose) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a (position (3,) m, quaternion wxyz (4,)) camera override; returns float arrays (unit quaternion)."""
+    try:
+        pos, q = (np.asarray(v, np.float64) for v in camera_pose)
+    except (TypeError, ValueError):
+        raise InputError("camera_pose: expected (position (3,), quaternion wxyz (4,))") from None
+    if pos.shape != (3,) or q.shape != (4,) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q))):
+        raise InputError(f"camera_pose: expected finite position (3,) and quaternion (4,), got shapes "
+                         f"{pos.shape} and {q.shape}")
+    n = np.linalg.norm(q)
+    if n < 1e-9:
+        raise InputError("camera_pose: zero quaternion")
+    return pos, q / n
 
 
 def _box_or_none(b: np.ndarray) -> list[float] | None:

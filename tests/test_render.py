@@ -235,6 +235,25 @@ def test_bad_arguments():
             src.render(-5)
         with pytest.raises(InputError):
             list(src.sample_times(lambda_px=0))
+        with pytest.raises(InputError, match="camera_pose"):
+            src.render(0, camera_pose=([0, 0, 1], [0, 0, 0, 0]))
+        with pytest.raises(InputError, match="camera_pose"):
+            src.labels(0, camera_pose=([0, 0], [1, 0, 0, 0]))
+
+
+def test_scene_independent_of_resolution():
+    """Same seed -> same world at 320x240, 640x480 and 1280x720 (only intrinsics change)."""
+    srcs = [SequenceSource("drones", seed=5, width=w, height=h, duration_us=500_000)
+            for w, h in ((320, 240), (640, 480), (1280, 720))]
+    try:
+        for s in srcs[1:]:
+            assert s.meta["objects"] == srcs[0].meta["objects"]
+            assert s.object_states(250_000) == srcs[0].object_states(250_000)
+            assert s.meta["camera"]["intrinsics"]["hfov_deg"] == srcs[0].meta["camera"]["intrinsics"]["hfov_deg"]
+        assert srcs[2].render(0).luminance.shape == (720, 1280)
+    finally:
+        for s in srcs:
+            s.close()
 
 
 def test_builtin_scenes_render_with_objects_in_view():
