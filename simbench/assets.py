@@ -97,8 +97,11 @@ def sample_object(track_id: int, cls: str, archetypes: tuple[str, ...], rng: np.
         p = DRONES[arch]
         span = float(rng.uniform(*p["span"]))
         body_c, arm_c = [DRONE_COLORS[i] for i in rng.choice(len(DRONE_COLORS), 2, replace=False)]
-        return ObjectSpec(track_id, cls, arch, span, 0.5 * span * 1.05, flicker_hz=float(rng.uniform(10, 25)),
-                          colors=[body_c, arm_c], extra={"n_props": 4, "prop_radius_m": round(span * p["rp"], 5)})
+        flicker = float(rng.uniform(10, 25))
+        shell = {"specular": round(float(rng.uniform(0.0, 0.7)), 3), "shininess": round(float(rng.uniform(0.1, 0.9)), 3)}
+        return ObjectSpec(track_id, cls, arch, span, 0.5 * span * 1.05, flicker_hz=flicker,
+                          colors=[body_c, arm_c], extra={"n_props": 4, "prop_radius_m": round(span * p["rp"], 5),
+                                                         "material": shell})
     if cls == "bird":
         p = BIRDS[arch]
         length = float(rng.uniform(*p["length"]))
@@ -129,15 +132,16 @@ def drone_mjcf(i: int, spec: ObjectSpec) -> str:
     bx, by, bz = (f * s for f in p["body"])
     body_c, arm_c = spec.colors
     n = f"obj{i}"
-    g = [f'<geom name="{n}_body" type="box" size="{_f(bx, by, bz)}" rgba="{_rgba(body_c)}"/>',
+    mat = f'material="{n}_shell"'
+    g = [f'<geom name="{n}_body" type="box" size="{_f(bx, by, bz)}" rgba="{_rgba(body_c)}" {mat}/>',
          f'<geom name="{n}_top" type="ellipsoid" size="{_f(0.7 * bx, 0.7 * by, 0.5 * bz)}" pos="{_f(0, 0, bz)}" '
-         f'rgba="{_rgba(np.array(body_c) * 0.8)}"/>']
+         f'rgba="{_rgba(np.array(body_c) * 0.8)}" {mat}/>']
     aw = p["arm_w"] * s
     for k, ang in enumerate((45, 135, 225, 315)):
         a = np.deg2rad(ang)
         mx, my = R * np.cos(a), R * np.sin(a)
         g.append(f'<geom name="{n}_arm{k}" type="box" size="{_f(R / 2, aw / 2, aw / 3)}" '
-                 f'pos="{_f(mx / 2, my / 2, 0)}" euler="0 0 {ang}" rgba="{_rgba(arm_c)}"/>')
+                 f'pos="{_f(mx / 2, my / 2, 0)}" euler="0 0 {ang}" rgba="{_rgba(arm_c)}" {mat}/>')
         g.append(f'<geom name="{n}_motor{k}" type="cylinder" size="{_f(0.09 * rp, 0.08 * rp)}" '
                  f'pos="{_f(mx, my, 0.05 * rp)}" rgba="0.15 0.15 0.16 1"/>')
         g.append(f'<geom name="{n}_flk{k}" type="cylinder" size="{_f(rp, 0.002 * s)}" '
@@ -202,6 +206,15 @@ def insect_mjcf(i: int, spec: ObjectSpec) -> str:
                  f'size="{_f(0.25 * L * wing_scale, 0.32 * L * wing_scale, 0.004 * L)}" '
                  f'pos="{_f(0.05 * L, sy * 0.36 * L * wing_scale, 0.12 * L)}" rgba="0.85 0.85 0.9 0.35"/>')
     return f'<body name="{n}"><freejoint name="{n}_free"/>' + "".join(g) + "</body>"
+
+
+def object_assets(i: int, spec: ObjectSpec) -> str:
+    """Per-object <asset> entries (drones: a shell material with random specularity; colour stays per geom)."""
+    m = spec.extra.get("material")
+    if not m:
+        return ""
+    return (f'<material name="obj{i}_shell" specular="{m["specular"]}" shininess="{m["shininess"]}" '
+            f'reflectance="0"/>')
 
 
 def object_mjcf(i: int, spec: ObjectSpec) -> str:
@@ -361,6 +374,7 @@ def scene_mjcf(scenery: Scenery, objects: list[ObjectSpec], fovy_deg: float) -> 
     """
     L = LIGHT_PRESETS[scenery.light]
     objs = "".join(object_mjcf(i, s) for i, s in enumerate(objects))
+    obj_assets = "".join(object_assets(i, s) for i, s in enumerate(objects))
     return f"""<mujoco model="simbench">
 <compiler angle="degree"/>
 <option timestep="0.001" gravity="0 0 0"><flag contact="disable" gravity="disable"/></option>
@@ -372,7 +386,7 @@ def scene_mjcf(scenery: Scenery, objects: list[ObjectSpec], fovy_deg: float) -> 
   <headlight ambient="{_f(*L['head'])}" diffuse="{_f(*L['head'])}" specular="0 0 0"/>
   <rgba haze="{_f(*L['sky_bottom'])} 1"/>
 </visual>
-<asset>{scenery.assets_xml}</asset>
+<asset>{scenery.assets_xml}{obj_assets}</asset>
 <worldbody>
 {scenery.world_xml}
 <body name="rig"><freejoint name="rig_free"/><inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
