@@ -278,10 +278,22 @@ def test_cli_render(tmp_path):
     while cap.read()[0]:
         n += 1
     assert n == 3
-    for bad in (["--speed", "-1"], ["--resolution", "12"], ["--scene", "nope"], ["--duration", "0"]):
-        r = subprocess.run(cmd + bad, capture_output=True, text=True, timeout=120)
-        assert r.returncode == 2, (bad, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1
+
+
+
+@pytest.mark.parametrize("bad", [["--speed", "-1"], ["--resolution", "12"], ["--scene", "nope"], ["--duration", "0"],
+                                 ["--out", "/no/such/dir/x.mp4"], ["--speed", "fast"]])
+def test_cli_render_bad_arguments_exit_2(tmp_path, capsys, bad):
+    from simbench.cli import main
+    argv = ["render", "--out", str(tmp_path / "x.mp4"), "--resolution", "64x48", "--duration", "0.1", *bad]
+    try:
+        rc = main(argv)
+    except SystemExit as e:  # argparse type errors
+        rc = e.code
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "error" in err
+    assert not (tmp_path / "x.mp4").exists()
 
 
 def test_closed_form_keypoints_match_mujoco_kinematics():
