@@ -8,8 +8,10 @@ State at time t (µs) is a closed-form function of t (objects at object time k·
 (qpos + mj_kinematics, no dynamics), so frames are deterministic and independent of the query order.
 
 Adaptive sampling (`sample_times`): the next render time t' is the largest with no *key point* moving more than
-λ px in the image between t and t' (checked at t' and at the midpoint, using the exact state; step grown at most 2x
-per sample). Key points: the 8 bounding-box corners of every rigid geom of every object (bird wings included, so
+λ px in the image between t and t'. It is checked from the exact closed-form state at every time of a 24-point
+geometric ladder of steps in [1/max_hz, 1/min_hz] (the step is the longest ladder prefix that passes), then refined
+linearly between the last pass and the first failure, so oscillations (wing beats) inside a step are caught at the
+ladder times. Key points: the 8 bounding-box corners of every rigid geom of every object (bird wings included, so
 wing tips bound the flap phase step), and, when the camera moves, the scene points hit by a 12x9 grid of rays
 (sky: points at infinity). Propeller and insect-wing discs are excluded from the displacement bound (their
 centres move with the body); instead their flicker phase advances at most 1/`flicker_steps` cycle per render.
@@ -465,7 +467,7 @@ class SequenceSource:
             k = len(ladder) if ok.all() else int(np.argmin(ok))  # first failure
             if k == 0:
                 dt = lo
-                stats["forced_by_max_hz"] += int(lo == dt_min or lo < hi)
+                stats["forced_by_max_hz"] += int(lo == dt_min)  # bound not met even at 1/max_hz
             elif k == len(ladder):
                 dt = int(ladder[-1])
             else:  # refine linearly between the last pass and the first failure
