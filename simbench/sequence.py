@@ -202,7 +202,7 @@ class SequenceSource:
                 self.model.geom_rgba[o.flicker, 3] = alpha[0]
         if camera_pose is None:
             cpos, crot = self.rig.pose(t)
-            cq = A_quat(crot)
+            cq = rotation_wxyz(crot)
             cpos = cpos[0]
         else:
             cpos, cq = _check_camera_pose(camera_pose)
@@ -498,7 +498,7 @@ class SequenceSource:
     def camera_pose(self, t_us: int) -> tuple[np.ndarray, np.ndarray]:
         """Rig pose at `t_us`: world position (3,) and quaternion wxyz (4,) (rig frame x fwd, y left, z up)."""
         pos, rot = self.rig.pose(self._check_t(t_us) * 1e-6)
-        return pos[0], A_quat(rot)
+        return pos[0], rotation_wxyz(rot)
 
     @property
     def meta(self) -> dict:
@@ -517,7 +517,7 @@ class SequenceSource:
             "speed": self.speed, "duration_us": self.duration_us, "label_hz": self.label_hz,
             "camera": {"intrinsics": self.intr.to_dict(), **self.rig.describe(),
                        "base_position_m": self.rig.base()[0].tolist(),
-                       "base_quat_wxyz": A_quat(self.rig.base()[1]).tolist(),
+                       "base_quat_wxyz": rotation_wxyz(self.rig.base()[1]).tolist(),
                        "frame": "OpenCV camera frame for 3D labels: x right, y down, z forward"},
             "objects": objs, "light": self.light, "scenery_counts": self.scenery.counts,
             "render": {"width": self.width, "height": self.height, "shadows": self.settings.shadows,
@@ -568,7 +568,7 @@ def _box_or_none(b: np.ndarray) -> list[float] | None:
     return [float(v) for v in b] if np.all(np.isfinite(b)) else None
 
 
-def A_quat(rot) -> np.ndarray:
+def rotation_wxyz(rot) -> np.ndarray:
     """Quaternion wxyz (4,) of a single scipy Rotation (possibly of length 1)."""
     q = np.atleast_2d(rot.as_quat())[0]
     return np.array([q[3], q[0], q[1], q[2]])

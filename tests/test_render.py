@@ -309,3 +309,22 @@ def test_closed_form_keypoints_match_mujoco_kinematics():
                     R2, c2 = s._cam(s.data)
                     np.testing.assert_allclose(R[0], R2, atol=1e-9)
                     np.testing.assert_allclose(c[0], c2, atol=1e-9)
+
+
+def test_object_behind_object_visible_fraction():
+    """Camera looking along the line through two objects: the far one is partly hidden by the near one; its
+    unoccluded pixel count comes from a render of it alone, so its visible fraction drops below 1."""
+    from simbench.motion import frame_from_forward_up
+    with SequenceSource(_scene("drone", 2, apparent_size_deg=(4, 8)), seed=3, width=128, height=96,
+                        duration_us=500_000) as src:
+        a, b = (np.array(s["position_m"]) for s in src.object_states(0))
+        near, far = (a, b)
+        d = (far - near) / np.linalg.norm(far - near)
+        cam = near - 0.6 * d + np.array([0.0, 0.0, 0.01])
+        q = frame_from_forward_up((far - cam)[None], np.array([[0.0, 0.0, 1.0]]))[0]
+        det = src.label_details(0, camera_pose=(cam, q))
+        by_track = {x["track_id"]: x for x in det}
+        n_, f_ = by_track[1], by_track[2]
+        assert n_["visible_fraction"] == pytest.approx(1.0)
+        assert f_["unoccluded_px"] > f_["visible_px"]
+        assert f_["visible_fraction"] < 0.9
