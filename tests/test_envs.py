@@ -168,3 +168,16 @@ def test_sync_vector_env():
     obs, r, term, trunc, _ = envs.step(envs.action_space.sample())
     assert r.shape == (2,) and np.all((r >= 0) & (r <= 1))
     envs.close()
+
+
+def test_wallclock_latency_measures_the_agent():
+    env = gym.make("simbench.envs:simbench/StreamingDetectionWallClock-v0", scene="drones", duration_us=300_000,
+                   width=32, height=24)
+    assert env.spec.nondeterministic
+    env.reset(seed=0)
+    import time
+    time.sleep(0.02)
+    _, _, _, _, info = env.step(boxes_to_action(np.zeros(0, BBOX_DTYPE), 16))
+    assert 20_000 <= info["latency_us"] <= env.unwrapped.max_latency_us
+    assert info["t_available_us"] == info["t_us"] + info["latency_us"]
+    env.close()

@@ -29,6 +29,7 @@ def test_bench_oracles_and_skip(tmp_path, capsys):
     assert (out / "intercept.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_bench_with_untrained_rvt_checkpoint(tmp_path):
     from chronofuse.models import build_model
     from chronofuse.train.checkpoint import save_checkpoint
