@@ -318,3 +318,64 @@ def test_bad_input_raises_value_error_naming_the_problem():
     ref = EventSimulator(4, 5, DVSConfig.clean())
     ref.feed(good, 1000)
     assert np.array_equal(sim.feed(step, 2000), ref.feed(step, 2000))
+
+
+# -- low-pass with frame intervals that change every frame (adaptive frame steps) ----------------------------------
+def _reference_lowpass_esim(frames, times, C, fc, a, substeps=64):
+    """Independent float64 reference of the documented low-pass + ESIM model (thresholds C/C, nothing else).
+
+    The filter is advanced over each interval in `substeps` fine sub-steps of the exact held-input step (the
+    cutoff set by the new sample's min(I, 1)); between samples the filtered log signal is linear, and every
+    crossing of ref ± k·C gets its own time, the first integer µs at or after it. Returns (t, pixel, p) sorted by
+    (pixel, t)."""
+    L_f = np.log(frames[0].astype(np.float64).ravel() + EPS)
+    ref = L_f.copy()
+    out = []
+    for f, t0, t1 in zip(frames[1:], times[:-1], times[1:]):
+        x = f.astype(np.float64).ravel()
+        dt = t1 - t0
+        rate = 2 * math.pi * fc * (np.minimum(x, 1.0) + a) / (1 + a) * 1e-6     # 1/µs
+        L_in = np.log(x + EPS)
+        L1 = L_f.copy()
+        for _ in range(substeps):
+            L1 += (1.0 - np.exp(-rate * dt / substeps)) * (L_in - L1)
+        for i in np.flatnonzero(np.abs(L1 - ref) >= C):
+            g = (L1[i] - L_f[i]) / dt
+            sign = 1 if L1[i] > ref[i] else -1
+            while sign * (L1[i] - ref[i]) >= C:
+                ref[i] += sign * C
+                u = (ref[i] - L_f[i]) / g
+                out.append((t0 + min(max(math.ceil(u - 1e-6), 1), dt), i, 1 if sign > 0 else 0))
+        L_f = L1
+    ev = np.array(out, dtype=[("t", "i8"), ("i", "i8"), ("p", "u1")])
+    return ev[np.lexsort((ev["t"], ev["i"]))]
+
+
+@pytest.mark.parametrize("as_uint8", [False, True])
+def test_lowpass_with_changing_frame_interval_matches_substepped_reference(as_uint8):
+    """Random smooth input, low-pass on, a different frame interval every frame (0.2–9 ms, so the float path
+    switches between the polynomial and the exp evaluation of α): same event count, times within 2 µs."""
+    h, w, n_frames, C, fc = 4, 6, 120, 0.1, 200.0
+    rng = np.random.default_rng(7)
+    freq = rng.uniform(5.0, 40.0, (h, w))
+    phase = rng.uniform(0.0, 2 * math.pi, (h, w))
+    # float input: a few pixels above full scale (HDR, α uses min(I, 1)). Not for uint8: a pixel held at code 255
+    # sits exactly on a threshold level (ref + k·C returns to the first frame's value), a float32-rounding tie.
+    scale = np.where(rng.random((h, w)) < 0.2, 0.3 if as_uint8 else 1.5, 0.3)
+    times = np.concatenate([[0], np.cumsum(rng.integers(200, 9000, n_frames))])
+    frames = [(scale * np.exp(0.8 * np.sin(2 * math.pi * freq * t * 1e-6 + phase))).astype(np.float32)
+              for t in times]
+    if as_uint8:
+        frames = [np.round(np.minimum(f, 1.0) * 255).astype(np.uint8) for f in frames]
+        ref_frames = [f.astype(np.float32) / np.float32(255.0) for f in frames]
+    else:
+        ref_frames = frames
+    cfg = DVSConfig.clean(cutoff_hz=fc, pos_threshold=C, neg_threshold=C)
+    ev = feed_all(EventSimulator(h, w, cfg), frames, [int(t) for t in times])
+    ref = _reference_lowpass_esim(ref_frames, [int(t) for t in times], C, fc, cfg.cutoff_intensity_offset)
+    pix = ev["y"].astype(np.int64) * w + ev["x"]
+    order = np.lexsort((ev["t"], pix))
+    assert ref.size > 300
+    assert ev.size == ref.size
+    assert np.array_equal(pix[order], ref["i"]) and np.array_equal(ev["p"][order], ref["p"])
+    assert np.abs(ev["t"][order] - ref["t"]).max() <= 2

@@ -215,7 +215,8 @@ def general_pass1_f32(vf, log_in, lf_old, lf_new, R, slope, con, coff, lp_mode, 
 
     Low-pass (`lp_mode` 1 or 2): lf_new = lf_old + α·(log_in − lf_old) with α = 1 − exp(−alpha_k·(min(I, 1) +
     a_off)), evaluated as the degree-9 polynomial `alpha_poly` in min(I, 1) (highest degree first; mode 1,
-    fitted to < 1e-6 by the caller) or exactly (mode 2, scalar). Mode 0: no low-pass, lf_new = log_in.
+    fitted to < 1e-6 by the caller) or with a float32 exp (mode 2, abs. error ~1e-7). Mode 0: no low-pass,
+    lf_new = log_in.
     `R` is the leak-compensated reference: the pixel's reference level at time t is R − slope·t (slope ≥ 0, log
     units per µs), so the contrast is D(t) = L(t) − R + slope·t. Flags the pixels whose contrast at t0 or t1 is at
     or beyond a threshold. Returns True when the frame holds a NaN, inf or negative value.
@@ -230,11 +231,13 @@ def general_pass1_f32(vf, log_in, lf_old, lf_new, R, slope, con, coff, lp_mode, 
             L0 = lf_old[i]
             lf_new[i] = L0 + a * (log_in[i] - L0)
     elif lp_mode == 2:
-        for i in range(N):
-            x = min(max(float(vf[i]), 0.0), 1.0)
-            a = 1.0 - math.exp(-alpha_k * (x + a_off))
+        kf = np.float32(alpha_k)
+        af = np.float32(a_off)
+        for i in range(N):                 # float32 exp: abs. error of α ~1e-7, ~2x faster than float64
+            x = min(max(vf[i], np.float32(0.0)), np.float32(1.0))
+            a = np.float32(1.0) - math.exp(-kf * (x + af))
             L0 = lf_old[i]
-            lf_new[i] = L0 + np.float32(a) * (log_in[i] - L0)
+            lf_new[i] = L0 + a * (log_in[i] - L0)
     else:
         for i in range(N):
             lf_new[i] = log_in[i]

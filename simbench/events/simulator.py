@@ -12,7 +12,11 @@ The pixel model, term by term (units in brackets; all switchable through `DVSCon
   ``cutoff_intensity_offset``. Per sample the filtered value moves towards the input by α = 1 − exp(−2π f_c Δt),
   the exact step response of the filter for an input held over Δt, so a step reaches 1 − 1/e ≈ 63 % after one
   time constant 1/(2π f_c) whatever the frame rate. The filter starts at the first frame's value. (For float
-  frames α is evaluated as a degree-9 polynomial in I fitted per frame interval to < 1e-6, else exactly.)
+  frames α is evaluated as a degree-9 polynomial in I interpolated at Chebyshev nodes per frame interval when it
+  is within 1e-6 of the exact α, else with a float32 exp, error ~1e-7; both are O(1) per pixel and per frame, and
+  a frame interval that changes every frame costs only ~0.05 ms for the polynomial.) The cost per frame does not
+  depend on the frame interval: there is no sub-stepping; the filter is the per-sample step above and the filtered
+  signal is interpolated linearly between samples (next item).
 * **Interpolation** (ESIM) — between two consecutive samples at t_prev and t the (filtered) log intensity is
   interpolated linearly, and **every** threshold crossing gets its own timestamp: the crossing time of the level
   ref ± k·C on that line. A ramp of ΔL over Δt from the reference yields ⌊ΔL/C⌋ events at
@@ -49,6 +53,7 @@ Output: `EVENT_DTYPE` events sorted by t, equal t ordered by pixel index y·W + 
 from __future__ import annotations
 
 import copy
+import functools
 import numbers
 
 import numpy as np
@@ -59,6 +64,17 @@ from simbench.events.config import DVSConfig
 
 _INITIAL_CAPACITY = 1 << 14
 _ALPHA_POLY_DEG = 9
+_ALPHA_CHECK_POINTS = 1025
+
+
+@functools.lru_cache(maxsize=1)
+def _alpha_fit_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(nodes, inverse Vandermonde, check grid) for interpolating α(x), x ∈ [0, 1], by a degree-9 polynomial
+    (highest degree first) at the Chebyshev nodes of the first kind; the grid is where its error is checked."""
+    j = np.arange(_ALPHA_POLY_DEG + 1)
+    nodes = 0.5 + 0.5 * np.cos(np.pi * (j + 0.5) / (_ALPHA_POLY_DEG + 1))
+    inv_vander = np.linalg.inv(np.vander(nodes, _ALPHA_POLY_DEG + 1))
+    return nodes, inv_vander, np.linspace(0.0, 1.0, _ALPHA_CHECK_POINTS)
 
 
 class EventSimulator:
@@ -250,12 +266,12 @@ class EventSimulator:
         k = 2 * np.pi * cfg.cutoff_hz * dt * 1e-6 / (1 + a)
         self._alpha_k = float(k)
         self._alpha_u8 = (1.0 - np.exp(-k * (np.arange(256) / 255.0 + a))).astype(np.float32)
-        # float frames: a polynomial in min(I, 1) (vectorises), unless it cannot reach 1e-6 (then exact exp)
-        x = np.linspace(0.0, 1.0, 2049)
-        exact = 1.0 - np.exp(-k * (x + a))
-        cheb = np.polynomial.chebyshev.Chebyshev.fit(x, exact, _ALPHA_POLY_DEG, domain=[0.0, 1.0])
-        poly = cheb.convert(kind=np.polynomial.Polynomial).coef[::-1].astype(np.float32)
-        err = np.abs(np.polyval(poly.astype(np.float64), x) - exact).max()
+        # float frames: a polynomial in min(I, 1) (vectorises), unless it cannot reach 1e-6 (then exact exp).
+        # Interpolation at fixed Chebyshev nodes is one small mat-vec (no least-squares fit), so a frame interval
+        # that changes every frame (adaptive frame steps) costs ~0.1 ms here, not a fit per frame.
+        nodes, inv_vander, grid = _alpha_fit_tables()
+        poly = (inv_vander @ (1.0 - np.exp(-k * (nodes + a)))).astype(np.float32)
+        err = np.abs(np.polyval(poly.astype(np.float64), grid) - (1.0 - np.exp(-k * (grid + a)))).max()
         self._alpha_poly = poly
         self._lp_mode = 1 if err < 1e-6 else 2
         self._alpha_dt = dt
