@@ -1,7 +1,8 @@
 """Procedural, render-free luminance inputs for the simulator's benchmark, demo and tests (pure numpy/scipy).
 
 `smooth_texture` is a periodic smoothed-noise texture with a chosen log-contrast; `TexturedPan` shifts it by a
-fixed number of pixels per frame (the "textured pan" of the benchmark).
+fixed number of pixels per frame (the "textured pan" of the benchmark); `MovingDisc` is a rendered-like scene
+(static low-contrast background, one textured disc moving across it), sampled at arbitrary times.
 """
 
 from __future__ import annotations
@@ -45,3 +46,37 @@ class TexturedPan:
         """Frame number `k` as a contiguous float32 (H, W) array."""
         o = (k * self.px_per_frame) % self._tw
         return np.ascontiguousarray(self._tex2[:, o:o + self.width])
+
+
+class MovingDisc:
+    """Rendered-like frames: a smooth, low-contrast static background ("sky") with one textured disc moving across
+    it at constant speed (wrapping around), sampled at any time — most pixels change little, as in a rendering.
+
+    Args:
+        height, width: frame size (px).
+        radius_px: disc radius (px).
+        speed_px_per_ms: horizontal disc speed (px/ms); the disc's centre row is the frame's middle row.
+        seed: texture seed (background and disc).
+    """
+
+    def __init__(self, height: int, width: int, radius_px: float = 30.0, speed_px_per_ms: float = 0.4,
+                 seed: int = 0) -> None:
+        self.height, self.width = int(height), int(width)
+        self.radius_px, self.speed = float(radius_px), float(speed_px_per_ms)
+        self._bg = smooth_texture(height, width, sigma_px=40.0, log_std=0.05, mean=0.6, seed=seed)
+        side = int(2 * radius_px) + 2
+        self._disc = smooth_texture(side, side, sigma_px=3.0, log_std=0.5, mean=0.15, seed=seed + 1)
+        yy, xx = np.mgrid[0:height, 0:width]
+        self._yy, self._xx = yy.astype(np.float32), xx.astype(np.float32)
+
+    def frame(self, t_us: int) -> np.ndarray:
+        """The frame at time `t_us` (µs) as a contiguous float32 (H, W) array."""
+        cx = (self.speed * t_us * 1e-3) % (self.width + 2 * self.radius_px) - self.radius_px
+        cy = 0.5 * self.height
+        out = self._bg.copy()
+        inside = (self._xx - cx) ** 2 + (self._yy - cy) ** 2 <= self.radius_px ** 2
+        side = self._disc.shape[0]
+        u = np.clip((self._xx[inside] - cx + self.radius_px).astype(np.int64), 0, side - 1)
+        v = np.clip((self._yy[inside] - cy + self.radius_px).astype(np.int64), 0, side - 1)
+        out[inside] = self._disc[v, u]
+        return out
