@@ -17,7 +17,7 @@ A second table, "rendered-like frames", feeds `MovingDisc` frames (static low-co
 disc of radius 30 px moving 0.4 px/ms) at 320×240 with an adaptive-looking frame step: --rendered-frame-us
 (default 7500 µs) times a factor drawn uniformly in [1 − --rendered-jitter, 1 + --rendered-jitter] per frame
 (seeded), as `simbench generate` does with its adaptive step. This is the case where the photoreceptor low-pass
-used to cost a per-frame polynomial fit (7–12 ms per frame); report it with CPU time.
+used to cost a least-squares polynomial fit per frame (several ms); report it with CPU time.
 """
 
 from __future__ import annotations
