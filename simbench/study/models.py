@@ -1,6 +1,7 @@
 """Study models: which detectors are trained, with what data, and how their checkpoints are shipped.
 
-Every model gets the same budget (`StudyPreset.steps` × batch × sequence length). ``*_1x`` models train on the 1×
+Every model gets the same budget: a shared RVT initialisation (`StudyPreset.pretrain_steps`, 1× data,
+observation targets) and its own fine-tuning (`StudyPreset.steps`), × batch × sequence length. ``*_1x`` models train on the 1×
 training split only, ``*_mix`` on the 1×–4× splits jointly (the paper's "Mix"). Shipped checkpoints are slim: the
 model weights in fp16 plus the training config (≤ 5 MB for `nano`), loadable by `chronofuse.inference`.
 """
@@ -47,29 +48,46 @@ def data_config(preset: StudyPreset) -> DataConfig:
                       horizon_us=ms_to_us(preset.horizon_ms))
 
 
-def train_config(preset: StudyPreset, spec: ModelSpec, train_dir: Path, seed: int = 0) -> TrainConfig:
-    """The `TrainConfig` of one study model (same budget for all)."""
+#: the shared RVT run that initialises every study model (1× data, observation targets)
+PRETRAIN = ModelSpec("rvt_pretrain", "rvt", False, "RVT (shared initialisation)")
+
+
+def train_config(preset: StudyPreset, spec: ModelSpec, train_dir: Path, steps: int, init: Path | None = None,
+                 seed: int = 0) -> TrainConfig:
+    """The `TrainConfig` of one study run (same batch, sequence length and data windows for all)."""
     speeds = [format_speed(k) for k in (preset.train_speeds_mix if spec.mix else (1.0,))]
     return TrainConfig(data_dir=str(train_dir), split="train", val_split="val", speeds=speeds, variant=spec.variant,
-                       size=preset.size, num_classes=3, data=data_config(preset), steps=preset.steps,
+                       size=preset.size, num_classes=3, data=data_config(preset), steps=int(steps),
                        batch_size=preset.batch_size, seq_len=preset.seq_len, lr=preset.lr,
-                       val_every=preset.steps, val_batches=preset.val_batches,
-                       ckpt_every=max(1, min(100, preset.steps)), log_every=10, seed=seed, threads=None)
+                       val_every=int(steps), val_batches=preset.val_batches,
+                       ckpt_every=max(1, min(50, int(steps))), log_every=10, seed=seed, threads=preset.threads,
+                       init=None if init is None else str(init))
 
 
-def ensure_trained(preset: StudyPreset, spec: ModelSpec, train_dir: Path, runs_dir: Path,
-                   progress: bool = True) -> Path:
-    """Train `spec` (resuming an interrupted run) and return the path of its final ``last.pt``."""
+def _ensure_run(preset: StudyPreset, spec: ModelSpec, train_dir: Path, runs_dir: Path, steps: int,
+                init: Path | None, progress: bool) -> Path:
     out = Path(runs_dir) / spec.name
     last = out / "last.pt"
     if last.is_file():
         ck = read_checkpoint(last)
-        if int(ck["step"]) >= preset.steps:
+        if int(ck["step"]) >= steps:
             return last
         train(TrainConfig.from_dict(ck["train_config"]), out, resume=True, progress=progress)
     else:
-        train(train_config(preset, spec, train_dir), out, resume=False, progress=progress)
+        train(train_config(preset, spec, train_dir, steps, init), out, resume=False, progress=progress)
     return last
+
+
+def ensure_trained(preset: StudyPreset, spec: ModelSpec, train_dir: Path, runs_dir: Path,
+                   progress: bool = True) -> Path:
+    """Train `spec` (resuming interrupted runs) and return the path of its final ``last.pt``.
+
+    With ``preset.pretrain_steps`` > 0 every model starts from the shared `PRETRAIN` run (trained once) and
+    fine-tunes ``preset.steps`` with its own variant, targets and speeds: the same budget for every model."""
+    init = None
+    if preset.pretrain_steps > 0:
+        init = _ensure_run(preset, PRETRAIN, train_dir, runs_dir, preset.pretrain_steps, None, progress)
+    return _ensure_run(preset, spec, train_dir, runs_dir, preset.steps, init, progress)
 
 
 def export_slim(src: Path, dst: Path) -> Path:

@@ -43,7 +43,11 @@ class StudyPreset:
         label_hz: ground-truth rate (Hz).
         train_data: the training/validation set (generated at every study speed).
         test_data: the paired test set (every study speed; the same scenes at each speed).
-        size: model size (`chronofuse.models`); steps, batch_size, seq_len: the training budget of every model.
+        size: model size (`chronofuse.models`).
+        pretrain_steps: steps of a shared RVT run on 1× observation targets that initialises every model (the
+            paper fine-tunes ChronoFuse from pretrained RVT); steps: each model's own fine-tuning steps; with
+            batch_size × seq_len they make the budget, the same for every model (pretrain_steps + steps).
+        threads: torch CPU threads per training/inference process (None = torch's default).
         horizon_ms, window_ms, stride_ms: Δ, window length, stride (ms).
         workers: generation processes.
         train_speeds_mix: speeds of the mixed training set.
@@ -52,13 +56,14 @@ class StudyPreset:
 
     name: str
     scene: str = "mixed"
-    resolution: str = "320x240"
+    resolution: str = "160x120"
     dvs: str = "realistic"
-    label_hz: float = 60.0
-    train_data: DataSpec = DataSpec(24, 6.0, (0.85, 0.15, 0.0), 1)
+    label_hz: float = 30.0
+    train_data: DataSpec = DataSpec(10, 3.0, (0.8, 0.2, 0.0), 1)
     test_data: DataSpec = DataSpec(6, 3.0, (0.0, 0.0, 1.0), 1000)
     size: str = "nano"
-    steps: int = 600
+    pretrain_steps: int = 400
+    steps: int = 150
     batch_size: int = 8
     seq_len: int = 4
     lr: float | None = 1e-3
@@ -66,6 +71,7 @@ class StudyPreset:
     window_ms: float = 33.33
     stride_ms: float = 33.33
     workers: int = 2
+    threads: int | None = None
     train_speeds_mix: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0)
     val_batches: int = 20
     kalman_grid: dict[str, tuple[float, ...]] = field(default_factory=dict, hash=False, compare=False)
@@ -87,7 +93,7 @@ PRESETS: dict[str, StudyPreset] = {
     "quick": StudyPreset(name="quick", needs_training=False),
     "toy": StudyPreset(name="toy", resolution="64x48", dvs="clean", label_hz=30.0,
                        train_data=DataSpec(2, 0.4, (0.5, 0.5, 0.0), 1), test_data=DataSpec(1, 0.4, (0.0, 0.0, 1.0), 7),
-                       steps=2, batch_size=2, seq_len=2, workers=1, val_batches=1),
+                       pretrain_steps=2, steps=2, batch_size=2, seq_len=2, workers=1, val_batches=1),
 }
 
 

@@ -76,6 +76,11 @@ def run_study(preset: StudyPreset, speeds: list[float], out: Path, train: bool =
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
 
+    ckpt_dir = out / "checkpoints" if train else Path(checkpoints or DEFAULT_CHECKPOINTS)
+    if not train:
+        for spec in MODELS:  # fail before any work
+            _checkpoint_for(spec, ckpt_dir)
+
     # (1) data
     test_dir, test_rec = ensure_dataset(data_root, preset, "test", tuple(speeds), progress)
     datasets = {"test": {"path": str(test_dir), "digest": test_rec["config_digest"] if "config_digest" in test_rec
@@ -88,7 +93,6 @@ def run_study(preset: StudyPreset, speeds: list[float], out: Path, train: bool =
 
     # (2) models
     t1 = time.perf_counter()
-    ckpt_dir = out / "checkpoints" if train else Path(checkpoints or DEFAULT_CHECKPOINTS)
     ckpts: dict[str, Path] = {}
     for spec in MODELS:
         if train:

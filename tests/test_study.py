@@ -1,0 +1,69 @@
+"""The robustness study end to end at toy size: every output file and key, resume, reuse, bad input."""
+
+import json
+
+import pytest
+
+from simbench.cli import main
+from simbench.study.models import MODELS
+from simbench.study.report import MAIN_ROWS
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    out, data = root / "out", root / "data"
+    rc = main(["robustness", "--preset", "toy", "--train", "--speeds", "1", "2", "--out", str(out),
+               "--data-root", str(data), "--no-progress"])
+    return rc, out, data
+
+
+def test_outputs_and_keys(toy_run):
+    rc, out, data = toy_run
+    assert rc == 0
+    for f in ("table.md", "results.json", "speed_curve.png", "recovery.png", "checkpoints/kalman.json"):
+        assert (out / f).is_file(), f
+    for spec in MODELS:
+        assert (out / "checkpoints" / f"{spec.name}.pt").stat().st_size < 5 * 2**20
+    r = json.loads((out / "results.json").read_text())
+    for key in ("meta", "speeds", "preset", "datasets", "checkpoints", "kalman", "rows", "latency_loss", "recovery",
+                "git_commit", "versions", "timings_s"):
+        assert key in r, key
+    assert r["speeds"] == [1.0, 2.0]
+    assert set(r["checkpoints"]) == {s.name for s in MODELS}
+    for key, _ in MAIN_ROWS:
+        assert set(r["rows"][key]) == {"1.0", "2.0"}
+        for row in r["rows"][key].values():
+            for m in ("sAP", "sAP50", "sAP75", "n_images", "n_gt"):
+                assert m in row
+            assert row["n_images"] > 0
+    assert r["rows"]["chronofuse-nores_1x"]["1.0"]["n_images"] > 0
+    assert r["kalman"]["tuned"] is True and r["kalman"]["tuning"]
+    text = (out / "table.md").read_text()
+    for needle in ("| Method | 1× | 2× | Avg |", "RVT_1x + Kalman", "ChronoFuse_Mix", "Latency loss", "Ablation at 1×"):
+        assert needle in text
+    assert (out / "speed_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_rerun_reuses_everything_and_gives_same_table(toy_run, tmp_path):
+    _, out, data = toy_run
+    before = (out / "table.md").read_text()
+    out2 = tmp_path / "again"
+    rc = main(["robustness", "--preset", "toy", "--checkpoints", str(out / "checkpoints"), "--speeds", "1", "2",
+               "--out", str(out2), "--data-root", str(data), "--no-progress"])
+    assert rc == 0
+    r = json.loads((out2 / "results.json").read_text())
+    r0 = json.loads((out / "results.json").read_text())
+    assert r["rows"] == r0["rows"]  # same checkpoints, same test set (reused by hash) -> same numbers
+    assert r["timings_s"]["data_s"] < r0["timings_s"]["data_s"] + 5
+    assert (out2 / "table.md").read_text().split("## sAP (")[1] == before.split("## sAP (")[1]
+
+
+def test_bad_arguments_exit_2(tmp_path, capsys):
+    assert main(["robustness", "--preset", "toy", "--speeds", "0", "--out", str(tmp_path)]) == 2
+    assert main(["robustness", "--preset", "toy", "--checkpoints", str(tmp_path / "none"), "--out", str(tmp_path),
+                 "--data-root", str(tmp_path / "d"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "checkpoint not found" in err
