@@ -3,7 +3,8 @@
 Measures full training iterations — mixed batch (histograms, augmentation, padding) → L recurrent steps → YOLOX
 loss → backward → clipped AdamW step — on a synthetic 320×240 toy dataset (chronofuse.data.synthetic), with a fixed
 number of torch threads. A "sample" is one input window (one batch row at one step): samples/s = B·L / s per
-iteration. Reports the median over the timed iterations (after warm-up) and the share spent building batches.
+iteration. Reports the median (and best: least disturbed by other processes) over the timed iterations after
+warm-up, and the share of the time spent building batches.
 
     .venv/bin/python benchmarks/bench_train.py                     # nano + tiny, rvt + chronofuse, B=4, L=5
     .venv/bin/python benchmarks/bench_train.py --sizes nano --iters 5 --json results/bench_train.json
@@ -57,7 +58,8 @@ def bench(size: str, variant: str, seqs: SequenceSet, batch: int, seq_len: int, 
             data_times.append(t1 - t0)
     med = statistics.median(times)
     return {"size": size, "variant": variant, "params": count_parameters(model), "batch": batch, "seq_len": seq_len,
-            "iter_s_median": med, "samples_per_s": batch * seq_len / med,
+            "iter_s_median": med, "samples_per_s": batch * seq_len / med, "iter_s_min": min(times),
+            "samples_per_s_best": batch * seq_len / min(times),
             "data_share": statistics.median(data_times) / med, "iters": iters}
 
 
@@ -85,7 +87,7 @@ def main() -> int:
                 r = bench(size, variant, seqs, args.batch_size, args.seq_len, args.warmup, args.iters)
                 rows.append(r)
                 print(f"{size:5s} {variant:17s} params {r['params'] / 1e6:6.3f} M  {r['samples_per_s']:7.2f} samples/s"
-                      f"  ({r['iter_s_median']:.3f} s/iter, B={r['batch']} L={r['seq_len']}, "
+                      f" (best {r['samples_per_s_best']:.2f}; {r['iter_s_median']:.3f} s/iter, B={r['batch']} L={r['seq_len']}, "
                       f"data {100 * r['data_share']:.0f}%)", flush=True)
     res = {"benchmark": "train_throughput", "height": args.height, "width": args.width, "threads": args.threads,
            "torch": torch.__version__, "machine": platform.processor() or platform.machine(), "results": rows}
