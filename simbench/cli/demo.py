@@ -8,7 +8,6 @@ summary, ``OUT/summary.json`` and ``OUT/event_frame.png`` (the last 20 ms of eve
 from __future__ import annotations
 
 import argparse
-import re
 import time
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from chronofuse.errors import InputError
 from chronofuse.io import EventsReader, EventsWriter, atomic_write_bytes, atomic_write_json
 from simbench.events import EVENT_DTYPE, PRESETS, DVSConfig, EventSimulator
 from simbench.events.synthetic import smooth_texture
+from simbench.generate.config import parse_resolution
 
 #: events per EventsWriter.append (fewer, larger HDF5 writes)
 _FLUSH_EVENTS = 1 << 17
@@ -33,17 +33,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the scene texture and the DVS noise (default 0)")
     p.add_argument("--dvs", choices=PRESETS, default="realistic", help="DVS preset (default realistic)")
     p.add_argument("--frame-ms", type=float, default=1.0, help="interval between synthetic frames in ms (default 1)")
-
-
-def parse_resolution(text: str) -> tuple[int, int]:
-    """'WxH' → (W, H); InputError for anything else or a size outside 8…4096 px."""
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
-    if not m:
-        raise InputError(f"--resolution must look like 320x240, got {text!r}")
-    w, h = int(m.group(1)), int(m.group(2))
-    if not (8 <= w <= 4096 and 8 <= h <= 4096):
-        raise InputError(f"--resolution {w}x{h} outside 8..4096 px per side")
-    return w, h
 
 
 class DemoScene:
