@@ -7,6 +7,7 @@ STAMP   := $(VENV)/.installed
 APT_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
+export OMP_WAIT_POLICY ?= PASSIVE
 
 .PHONY: setup demo test test-fast bench clean sysdeps
 
@@ -29,7 +30,7 @@ $(STAMP): pyproject.toml | sysdeps
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/simbench demo --out results/demo
+	$(VENV)/bin/simbench robustness --speeds 1 2 3 4
 
 test: $(STAMP)
 	$(VPY) -m pytest -q tests
