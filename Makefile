@@ -7,7 +7,6 @@ STAMP   := $(VENV)/.installed
 APT_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
-export OMP_WAIT_POLICY ?= PASSIVE
 
 .PHONY: setup demo test test-fast bench clean sysdeps
 
