@@ -17,9 +17,12 @@ i.e. O(log n) without loading the file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +106,31 @@ def atomic_path(path: Path) -> Path:
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)
     return Path(tmp)
+
+
+@contextlib.contextmanager
+def atomic_directory(dst: str | os.PathLike, tag: str = "tmp") -> Iterator[Path]:
+    """Build a folder under a temporary sibling name and rename it to `dst` when the block succeeds.
+
+    An existing `dst` is replaced only then; on an exception the temporary folder is removed and `dst` is untouched::
+
+        with atomic_directory(out / "seq_0000") as tmp:
+            write_events(tmp / "events.h5", ...)
+    """
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.parent / f".tmp-{dst.name}-{tag}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    try:
+        yield tmp
+        if dst.exists():
+            shutil.rmtree(dst)
+        tmp.rename(dst)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:

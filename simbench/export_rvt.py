@@ -22,7 +22,6 @@ no speed level); pass a single ``speed_<k>x`` folder to keep plain names.
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +31,7 @@ import numpy as np
 
 from chronofuse.datasets.simbench import find_sequences
 from chronofuse.errors import InputError
-from chronofuse.io import BBOX_DTYPE, EventsReader, load_labels
+from chronofuse.io import BBOX_DTYPE, EventsReader, atomic_directory, load_labels
 from chronofuse.representations import stacked_histogram
 
 DT_MS = 50
@@ -114,14 +113,11 @@ def export_sequence(seq_dir: Path, out_seq: Path, label_period_ms: int = DT_MS, 
         if labels.size == 0:
             return None
         frame_t, repr_t, f2r = rvt_timestamps(labels["t"], label_period_us=int(label_period_ms) * 1000)
-        tmp = out_seq.parent / f".tmp-{out_seq.name}-rvt"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        ev_dir = tmp / "event_representations_v2" / REPR_NAME
-        lab_dir = tmp / "labels_v2"
-        ev_dir.mkdir(parents=True)
-        lab_dir.mkdir(parents=True)
-        try:
+        with atomic_directory(out_seq, "rvt") as tmp:
+            ev_dir = tmp / "event_representations_v2" / REPR_NAME
+            lab_dir = tmp / "labels_v2"
+            ev_dir.mkdir(parents=True)
+            lab_dir.mkdir(parents=True)
             lo = np.searchsorted(labels["t"], frame_t, side="left")
             hi = np.searchsorted(labels["t"], frame_t, side="right")
             per_frame = [labels[a:b] for a, b in zip(lo, hi)]
@@ -139,12 +135,6 @@ def export_sequence(seq_dir: Path, out_seq: Path, label_period_ms: int = DT_MS, 
                 for i, t_end in enumerate(repr_t.tolist()):
                     ev = r.read(t_end - DT_MS * 1000, t_end + 1)  # T - dt <= t <= T
                     ds[i] = stacked_histogram(ev, h, w, nbins=NBINS, count_cutoff=COUNT_CUTOFF)
-            if out_seq.exists():
-                shutil.rmtree(out_seq)
-            tmp.rename(out_seq)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
     return {"representations": int(repr_t.size), "label_frames": int(frame_t.size), "boxes": int(lab.size)}
 
 

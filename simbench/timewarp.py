@@ -21,7 +21,6 @@ How this differs from re-simulated speed-up (``simbench generate --speeds k``):
 from __future__ import annotations
 
 import json
-import shutil
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -32,7 +31,7 @@ import numpy as np
 
 from chronofuse.datasets.simbench import find_sequences
 from chronofuse.errors import InputError
-from chronofuse.io import EventsReader, EventsWriter, atomic_write_json, load_labels, save_labels
+from chronofuse.io import EventsReader, EventsWriter, atomic_directory, atomic_write_json, load_labels, save_labels
 
 #: events per read/write chunk
 CHUNK = 1 << 20
@@ -76,12 +75,7 @@ def timewarp_sequence(src: Path, dst: Path, k: Fraction) -> dict[str, Any]:
         except json.JSONDecodeError as exc:
             raise InputError(f"{src / 'meta.json'}: invalid JSON ({exc})") from None
     labels = load_labels(src / "labels.npy")
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.parent / f".tmp-{dst.name}-warp"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    try:
+    with atomic_directory(dst, "warp") as tmp:
         with EventsReader(src / "events.h5") as r:
             duration = int(meta.get("duration_us", r.duration_us))
             new_duration = warp_duration(duration, k)
@@ -109,12 +103,6 @@ def timewarp_sequence(src: Path, dst: Path, k: Fraction) -> dict[str, Any]:
         if "label_hz" in meta:
             meta["label_hz"] = float(meta["label_hz"]) * float(k)
         atomic_write_json(tmp / "meta.json", meta)
-        if dst.exists():
-            shutil.rmtree(dst)
-        tmp.rename(dst)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return {"events": n, "boxes": int(labels.size), "duration_us": new_duration}
 
 

@@ -111,3 +111,21 @@ def test_labels_roundtrip_and_errors(tmp_path):
     (tmp_path / "corrupt.npy").write_bytes(b"\x93NUMPY garbage")
     with pytest.raises(InputError, match="cannot read"):
         load_labels(tmp_path / "corrupt.npy")
+
+
+def test_atomic_directory_replaces_only_on_success(tmp_path):
+    from chronofuse.io import atomic_directory
+
+    dst = tmp_path / "seq"
+    with atomic_directory(dst) as tmp:
+        (tmp / "a.txt").write_text("one")
+    assert (dst / "a.txt").read_text() == "one"
+    with pytest.raises(RuntimeError):
+        with atomic_directory(dst) as tmp:
+            (tmp / "a.txt").write_text("two")
+            raise RuntimeError("boom")
+    assert (dst / "a.txt").read_text() == "one"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq"]
+    with atomic_directory(dst) as tmp:
+        (tmp / "b.txt").write_text("three")
+    assert sorted(p.name for p in dst.iterdir()) == ["b.txt"]
