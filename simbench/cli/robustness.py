@@ -6,6 +6,11 @@ import argparse
 from pathlib import Path
 
 
+#: where each preset writes by default: only a full (training) run replaces the committed record
+DEFAULT_OUT = {"full": Path("results/robustness"), "quick": Path("results/robustness/quick"),
+               "toy": Path("results/robustness/toy")}
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speeds", type=float, nargs="+", default=[1.0, 2.0, 3.0, 4.0], metavar="K",
                    help="test speed multipliers (default: 1 2 3 4)")
@@ -16,7 +21,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--train", action="store_true", help="train every model from scratch (full/toy presets)")
     g.add_argument("--checkpoints", type=Path, default=None,
                    help="folder of checkpoints to evaluate (default: results/robustness/checkpoints)")
-    p.add_argument("--out", type=Path, default=Path("results/robustness"), help="output folder")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: results/robustness for --train runs, results/robustness/quick for "
+                        "the quick preset, so evaluating never overwrites the committed full-run record)")
     p.add_argument("--data-root", type=Path, default=Path("data/robustness"),
                    help="where generated datasets, training runs and cached predictions live")
     p.add_argument("--workers", type=int, default=None, help="generation processes (default: the preset's)")
@@ -37,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         preset = get_preset("full", scene=args.scene, workers=args.workers, steps=args.steps)
     command = (f"simbench robustness --speeds {' '.join(f'{k:g}' for k in args.speeds)} --preset {preset.name}"
                + (" --train" if args.train else "") + (f" --steps {args.steps}" if args.steps else ""))
-    run_study(preset, args.speeds, args.out, train=args.train, checkpoints=args.checkpoints, data_root=args.data_root,
+    out = args.out if args.out is not None else DEFAULT_OUT[preset.name]
+    run_study(preset, args.speeds, out, train=args.train, checkpoints=args.checkpoints, data_root=args.data_root,
               progress=not args.no_progress, command=command)
     return 0
