@@ -327,7 +327,24 @@ def write_events(path: str | os.PathLike, events: np.ndarray, height: int, width
         return w.close(duration_us)
 
 
-class EventsReader:
+class WindowReads:
+    """Mixin: `read(t0_us, t1_us)` for event readers that provide `index_of(t_us)` (first index with t >= t_us)
+    and `read_index(i0, i1)` (EVENT_DTYPE events by index)."""
+
+    def index_of(self, t_us: int) -> int:  # pragma: no cover - provided by the reader
+        raise NotImplementedError
+
+    def read_index(self, i0: int, i1: int) -> np.ndarray:  # pragma: no cover - provided by the reader
+        raise NotImplementedError
+
+    def read(self, t0_us: int, t1_us: int) -> np.ndarray:
+        """Events with ``t0_us <= t < t1_us`` (`EVENT_DTYPE`, sorted)."""
+        if t1_us <= t0_us:
+            return empty_events()
+        return self.read_index(self.index_of(t0_us), self.index_of(t1_us))
+
+
+class EventsReader(WindowReads):
     """Lazy reader of ``events.h5`` (also RVT/Gen4-style files with ``/events/{t,x,y,p}``).
 
     `read(t0_us, t1_us)` returns `EVENT_DTYPE` events with ``t0 <= t < t1`` in O(log n) reads. Raises `InputError`
@@ -439,12 +456,6 @@ class EventsReader:
             except OSError as exc:
                 raise InputError(f"{self.path}: cannot read events (corrupt or truncated?): {exc}") from None
         return out
-
-    def read(self, t0_us: int, t1_us: int) -> np.ndarray:
-        """Events with ``t0_us <= t < t1_us`` (`EVENT_DTYPE`, sorted)."""
-        if t1_us <= t0_us:
-            return empty_events()
-        return self.read_index(self.index_of(t0_us), self.index_of(t1_us))
 
     def read_all(self) -> np.ndarray:
         """All events (loads the whole file: for small files and tests)."""

@@ -154,9 +154,7 @@ def export_rvt(inp: str | Path, out: str | Path, label_period_ms: int = DT_MS,
     inp, out = Path(inp), Path(out)
     if not inp.exists():
         raise InputError(f"{inp}: not found")
-    seqs = find_sequences(inp)
-    if not seqs:
-        raise InputError(f"{inp}: no sequences (folders with events.h5 and labels.npy)")
+    seqs = find_sequences(inp, require=True)
     speeds = {p for s in seqs for p in s.relative_to(inp).parts if p.startswith("speed_") and p.endswith("x")}
     targets = []
     for s in seqs:

@@ -61,9 +61,7 @@ def sequence_stats(seq: Path) -> dict[str, Any]:
 def dataset_summary(path: str | Path) -> dict[str, dict[str, Any]]:
     """Statistics keyed ``"<speed>/<split>"`` (``-`` where the path has no such level)."""
     path = Path(path)
-    seqs = find_sequences(path)
-    if not seqs:
-        raise InputError(f"{path}: no sequences (folders with events.h5 and labels.npy)")
+    seqs = find_sequences(path, require=True)
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for s in seqs:
         groups.setdefault(_group_key(s, path), []).append(sequence_stats(s))

@@ -128,9 +128,7 @@ def timewarp(inp: str | Path, out: str | Path, speed: float | str | Fraction) ->
     inp, out = Path(inp), Path(out)
     if not inp.exists():
         raise InputError(f"{inp}: not found")
-    seqs = find_sequences(inp)
-    if not seqs:
-        raise InputError(f"{inp}: no sequences (folders with events.h5 and labels.npy)")
+    seqs = find_sequences(inp, require=True)
     if out.resolve() == inp.resolve() or inp.resolve() in out.resolve().parents:
         raise InputError(f"output {out} must not be inside the input {inp}")
     single = seqs == [inp]

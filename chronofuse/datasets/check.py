@@ -18,6 +18,7 @@ import numpy as np
 from chronofuse.datasets import find_sequences, load_sequence
 from chronofuse.datasets.base import IndexedSequence, Sequence
 from chronofuse.errors import InputError
+from chronofuse.io import validate_boxes
 
 #: events per scan chunk
 SCAN_CHUNK = 1 << 20
@@ -107,14 +108,8 @@ def check_sequence(seq: Sequence) -> SequenceStats:
     """Validate one open sequence (see module docstring); raises `InputError` on the first hard error."""
     b = seq.labels
     warnings: list[str] = []
+    validate_boxes(b, what=f"{seq.name}: labels")  # dtype, sorted by t, finite, non-negative sizes
     if b.size:
-        if np.any(np.diff(b["t"]) < 0):
-            raise InputError(f"{seq.name}: boxes not sorted by time")
-        for f in ("x", "y", "w", "h"):
-            if not np.all(np.isfinite(b[f])):
-                raise InputError(f"{seq.name}: non-finite box field {f!r}")
-        if np.any(b["w"] < 0) or np.any(b["h"] < 0):
-            raise InputError(f"{seq.name}: negative box size")
         x0, y0, x1, y1 = b["x"], b["y"], b["x"] + b["w"], b["y"] + b["h"]
         outside = (x1 <= 0) | (y1 <= 0) | (x0 >= seq.width) | (y0 >= seq.height)
         if np.any(outside):

@@ -29,7 +29,7 @@ from chronofuse.datasets.base import IndexedSequence
 from chronofuse.datasets.gen4 import bisect_left
 from chronofuse.datasets.labels_txt import read_coordinates, rows_to_boxes
 from chronofuse.errors import InputError
-from chronofuse.io import EVENT_DTYPE, empty_events
+from chronofuse.io import EVENT_DTYPE, WindowReads, empty_events
 
 CLASS_NAMES = ["drone", "bird", "insect"]
 #: EV-Flying numeric class -> our class id
@@ -50,7 +50,7 @@ def _nondecreasing(col: np.ndarray) -> bool:
     return bool(np.all(np.diff(s) >= 0))
 
 
-class NpyEvents:
+class NpyEvents(WindowReads):
     """Lazy reader of an EV-Flying events ``.npy`` (see module docstring)."""
 
     def __init__(self, path: Path, columns: str | None = None, time_unit: str = "us", height: int = HEIGHT,
@@ -135,11 +135,6 @@ class NpyEvents:
         ev["y"] = np.asarray(self._y[i0:i1])
         ev["p"] = np.asarray(self._p[i0:i1]) > 0
         return ev
-
-    def read(self, t0_us: int, t1_us: int) -> np.ndarray:
-        if t1_us <= t0_us:
-            return empty_events()
-        return self.read_index(self.index_of(t0_us), self.index_of(t1_us))
 
     @property
     def t_last(self) -> int:

@@ -29,7 +29,7 @@ import numpy as np
 
 from chronofuse.datasets.base import IndexedSequence
 from chronofuse.errors import InputError
-from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE, EventsReader, empty_events, validate_boxes
+from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE, EventsReader, WindowReads, empty_events, validate_boxes
 
 #: all 7 Gen4 label ids, in order
 ALL_CLASS_NAMES = ["pedestrian", "two-wheeler", "car", "truck", "bus", "traffic sign", "traffic light"]
@@ -133,7 +133,7 @@ def read_dat_header(path: Path) -> tuple[dict[str, str], int, int, int]:
         return header, f.tell(), pair[0], pair[1]
 
 
-class DatReader:
+class DatReader(WindowReads):
     """Lazy reader of a Prophesee ``.dat`` CD file through ``np.memmap`` (see module docstring)."""
 
     def __init__(self, path: str | os.PathLike, height: int | None = None, width: int | None = None) -> None:
@@ -177,12 +177,6 @@ class DatReader:
         ev["y"] = (v & 0x0FFFC000) >> 14
         ev["p"] = (v >> 28) & 1
         return ev
-
-    def read(self, t0_us: int, t1_us: int) -> np.ndarray:
-        """Events with ``t0_us <= t < t1_us``."""
-        if t1_us <= t0_us:
-            return empty_events()
-        return self.read_index(self.index_of(t0_us), self.index_of(t1_us))
 
     @property
     def t_last(self) -> int:

@@ -36,15 +36,18 @@ def open_sequence(path: Path) -> Sequence:
                     closer=reader.close)
 
 
-def find_sequences(root: Path) -> list[Path]:
-    """Every folder below `root` holding an ``events.h5`` and ``labels.npy``."""
+def find_sequences(root: Path, require: bool = False) -> list[Path]:
+    """Every folder below `root` holding an ``events.h5`` and ``labels.npy`` (`require`: none → InputError)."""
     root = Path(root)
     if not root.exists():
         raise InputError(f"{root}: not found")
     if (root / "events.h5").is_file():
         return [root]
-    return sorted(p.parent for p in root.rglob("events.h5") if (p.parent / "labels.npy").is_file()
-                  and not p.parent.name.startswith(".tmp"))
+    found = sorted(p.parent for p in root.rglob("events.h5") if (p.parent / "labels.npy").is_file()
+                   and not p.parent.name.startswith(".tmp"))
+    if require and not found:
+        raise InputError(f"{root}: no sequences (folders with events.h5 and labels.npy)")
+    return found
 
 
 def label_grid(duration_us: int, label_hz: float) -> np.ndarray:
