@@ -29,7 +29,8 @@ import torch
 from chronofuse.data import SequenceSet, open_sequences, stream_batches
 from chronofuse.data.synthetic import write_toy_dataset
 from chronofuse.inference import load_checkpoint
-from chronofuse.train import TrainConfig, train
+from chronofuse.runconfig import TrainConfig
+from chronofuse.train import train
 
 
 def fused_ratio(model: torch.nn.Module, data_dir: Path, cfg: TrainConfig, batches: int = 4) -> float:

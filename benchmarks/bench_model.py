@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average before/after: {out['load_avg_before']} / {out['load_avg_after']} "
           f"(shared machine: timings are noisy)")
     if args.json:
-        from chronofuse.io import atomic_write_json
+        from chronofuse.fileio import atomic_write_json
         atomic_write_json(args.json, out)
     return 0
 

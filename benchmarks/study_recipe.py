@@ -33,8 +33,9 @@ from pathlib import Path
 
 import yaml
 
-from chronofuse.io import atomic_write_bytes, atomic_write_json
-from chronofuse.train import read_checkpoint, read_log, train
+from chronofuse.fileio import atomic_write_bytes, atomic_write_json
+from chronofuse.checkpoint import read_checkpoint
+from chronofuse.train import read_log, train
 from simbench.generate import generate_dataset
 from simbench.generate.config import make_config
 from simbench.generate.pipeline import GENERATION
@@ -96,7 +97,7 @@ def box_sides(data: Path) -> dict[str, float | None]:
 
 
 def _run(cfg_dict: dict, out: str) -> str:
-    from chronofuse.train import TrainConfig
+    from chronofuse.runconfig import TrainConfig
     cfg = TrainConfig.from_dict(cfg_dict)
     last = Path(out) / "last.pt"
     if last.is_file():

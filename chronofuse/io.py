@@ -27,11 +27,7 @@ import hdf5plugin
 import numpy as np
 
 from chronofuse.errors import InputError
-# the atomic-file helpers live in chronofuse.fileio; re-exported here for the callers that import them from io
-from chronofuse.fileio import atomic_directory as atomic_directory
-from chronofuse.fileio import atomic_path as atomic_path
-from chronofuse.fileio import atomic_write_bytes as atomic_write_bytes
-from chronofuse.fileio import atomic_write_json as atomic_write_json
+from chronofuse.fileio import atomic_path
 
 EVENT_DTYPE = np.dtype([("t", "<i8"), ("x", "<u2"), ("y", "<u2"), ("p", "u1")])
 #: Prophesee's box dtype (explicit offsets, 4 trailing pad bytes: itemsize 40, as in RVT and the Gen1/Gen4 toolbox)

@@ -1,7 +1,7 @@
 """`TrainConfig`: everything that defines a training run (saved in every checkpoint and in ``OUT/config.json``).
 
 A neutral module (not in `chronofuse.train`), so loading a checkpoint for inference (`chronofuse.inference`,
-`chronofuse.checkpoint`) does not import the training package; `chronofuse.train.config` re-exports it.
+`chronofuse.checkpoint`) does not import the training package.
 """
 
 from __future__ import annotations

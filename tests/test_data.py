@@ -9,8 +9,10 @@ import pytest
 import torch
 
 from chronofuse.data import (AugmentConfig, AugmentParams, DataConfig, LabelIndex, MixedBatcher, SequenceSet,
-                             SequenceSteps, apply_to_frames, apply_to_targets, ms_to_us, open_sequences,
-                             pad_to_multiple, sample_params, step_times, stream_batches)
+                             SequenceSteps, apply_to_frames, apply_to_targets, open_sequences, sample_params,
+                             step_times, stream_batches)
+from chronofuse.units import ms_to_us
+from chronofuse.padding import pad_to_multiple
 from chronofuse.data.synthetic import toy_sequence, write_toy_dataset, write_toy_sequence
 from chronofuse.datasets import Sequence, load_sequence
 from chronofuse.errors import InputError

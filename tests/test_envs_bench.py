@@ -38,8 +38,8 @@ def test_bench_oracles_and_skip(tmp_path, capsys):
 @pytest.mark.slow
 def test_bench_with_untrained_rvt_checkpoint(tmp_path):
     from chronofuse.models import build_model
-    from chronofuse.train.checkpoint import save_checkpoint
-    from chronofuse.train.config import TrainConfig
+    from chronofuse.checkpoint import save_checkpoint
+    from chronofuse.runconfig import TrainConfig
 
     model = build_model(size="nano", variant="rvt", num_classes=3)
     ck = save_checkpoint(tmp_path / "ck" / "rvt.pt", {

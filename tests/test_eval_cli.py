@@ -118,8 +118,8 @@ def _tiny_checkpoint(path):
 
     from chronofuse.data.config import DataConfig
     from chronofuse.models import build_model
-    from chronofuse.train.checkpoint import save_checkpoint
-    from chronofuse.train.config import TrainConfig
+    from chronofuse.checkpoint import save_checkpoint
+    from chronofuse.runconfig import TrainConfig
 
     torch.manual_seed(0)
     cfg = TrainConfig(size="nano", variant="chronofuse", num_classes=3,

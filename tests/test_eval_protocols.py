@@ -7,7 +7,7 @@ import pytest
 
 from chronofuse.eval import (RuntimeModel, evaluate_streaming, make_pairs, pair_fixed_horizon, pair_streaming,
                              recovery_fraction, simulate_worker)
-from chronofuse.eval.pairing import nearest_step
+from chronofuse.timegrid import nearest_index
 from chronofuse.io import BBOX_DTYPE
 
 PERIOD = 16667  # 60 Hz labels
@@ -68,9 +68,9 @@ def test_labels_on_another_grid_use_the_tolerance():
     assert off["n_images_without_prediction"] == off["n_images"] and off["sAP"] == 0.0
 
 
-def test_nearest_step_ties_choose_earlier():
+def test_nearest_index_ties_choose_earlier():
     steps = np.array([0, 10, 20])
-    assert nearest_step(steps, np.array([5, 15, 16, 25, 26, -1]), 5).tolist() == [0, 1, 2, 2, -1, 0]
+    assert nearest_index(steps, np.array([5, 15, 16, 25, 26, -1]), 5).tolist() == [0, 1, 2, 2, -1, 0]
 
 
 def test_step_grid_given_or_inferred():

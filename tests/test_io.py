@@ -114,7 +114,7 @@ def test_labels_roundtrip_and_errors(tmp_path):
 
 
 def test_atomic_directory_replaces_only_on_success(tmp_path):
-    from chronofuse.io import atomic_directory
+    from chronofuse.fileio import atomic_directory
 
     dst = tmp_path / "seq"
     with atomic_directory(dst) as tmp:

@@ -14,7 +14,8 @@ from chronofuse.data.synthetic import write_toy_dataset
 from chronofuse.datasets import find_sequences, load_sequence
 from chronofuse.eval import evaluate_streaming
 from chronofuse.inference import load_checkpoint, predict_sequence
-from chronofuse.train import TrainConfig, read_log, train
+from chronofuse.runconfig import TrainConfig
+from chronofuse.train import read_log, train
 
 #: training-set AP (percent) the toy recipe must reach
 MIN_AP50 = 60.0

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from chronofuse.models import (MODEL_SIZES, VARIANTS, DetectorState, build_model, count_parameters,
-                               pad_to_multiple)
+from chronofuse.models import MODEL_SIZES, VARIANTS, DetectorState, build_model, count_parameters
+from chronofuse.padding import pad_to_multiple
 
 # RVT paper (Gehrig & Scaramuzza 2023, Tab. 1) / README: total parameters with PAFPN + YOLOX head, 3 classes
 RVT_PARAMS = {"tiny": 4.41e6, "small": 9.87e6, "base": 18.54e6}

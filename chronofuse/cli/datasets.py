@@ -53,7 +53,7 @@ def _only(fmt: str, allowed: tuple[str, ...], flag: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from chronofuse.datasets.check import check_dataset, format_report
-    from chronofuse.io import atomic_write_json
+    from chronofuse.fileio import atomic_write_json
 
     if getattr(args, "datasets_command", None) != "check":
         raise InputError("missing action (try: chronofuse datasets check PATH --format fred)")

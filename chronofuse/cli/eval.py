@@ -13,7 +13,7 @@ import argparse
 import sys
 
 from chronofuse.cli.options import PERIOD_MS, add_device, add_partition_split, count_or_none, resolve_device
-from chronofuse.data.config import ms_to_us
+from chronofuse.units import ms_to_us
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     from chronofuse.errors import InputError
     from chronofuse.eval import EvalConfig, RuntimeModel, evaluate_streaming, format_markdown
     from chronofuse.eval.runner import load_ground_truth, load_predictions, predict_with_checkpoint, save_predictions
-    from chronofuse.io import atomic_write_json
+    from chronofuse.fileio import atomic_write_json
 
     if (args.ckpt is None) == (args.predictions is None):
         raise InputError("give exactly one of --ckpt and --predictions")

@@ -10,7 +10,8 @@ from __future__ import annotations
 import argparse
 
 from chronofuse.cli.options import PERIOD_MS, add_partition_split
-from chronofuse.data.config import AugmentConfig, DataConfig, ms_to_us
+from chronofuse.data.config import AugmentConfig, DataConfig
+from chronofuse.units import ms_to_us
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -66,7 +67,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace):
-    from chronofuse.train import TrainConfig
+    from chronofuse.runconfig import TrainConfig
     tol = None if args.label_tolerance_ms is None else ms_to_us(args.label_tolerance_ms)
     data = DataConfig(window_us=ms_to_us(args.window_ms), stride_us=ms_to_us(args.stride_ms),
                       horizon_us=ms_to_us(args.horizon_ms), label_tolerance_us=tol, cache_mb=args.cache_mb,

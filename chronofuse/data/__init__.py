@@ -11,13 +11,11 @@ iteration and RVT's mixed (stream + random-clip) batching with clip-consistent a
 
 from chronofuse.data.augment import AugmentParams, apply_to_frames, apply_to_targets, sample_params
 from chronofuse.data.batching import Batch, MixedBatcher, stream_batches
-from chronofuse.data.config import DEFAULT_PERIOD_US, AugmentConfig, DataConfig, ms_to_us
+from chronofuse.data.config import AugmentConfig, DataConfig
 from chronofuse.data.sequences import SequenceSet, dataset_roots, open_sequences
 from chronofuse.data.targets import LabelIndex, boxes_to_targets
 from chronofuse.data.windows import HistogramCache, SequenceSteps, step_times
-from chronofuse.padding import pad_to_multiple, padded_size
 
-__all__ = ["AugmentConfig", "AugmentParams", "Batch", "DEFAULT_PERIOD_US", "DataConfig", "HistogramCache",
-           "LabelIndex", "MixedBatcher", "SequenceSet", "SequenceSteps", "apply_to_frames", "apply_to_targets",
-           "boxes_to_targets", "dataset_roots", "ms_to_us",
-           "open_sequences", "pad_to_multiple", "padded_size", "sample_params", "step_times", "stream_batches"]
+__all__ = ["AugmentConfig", "AugmentParams", "Batch", "DataConfig", "HistogramCache", "LabelIndex", "MixedBatcher",
+           "SequenceSet", "SequenceSteps", "apply_to_frames", "apply_to_targets", "boxes_to_targets", "dataset_roots",
+           "open_sequences", "sample_params", "step_times", "stream_batches"]

@@ -1,7 +1,8 @@
 """Configuration of the ChronoFuse data pipeline (windows, stride grid, horizon, targets, augmentation).
 
-All times are integer microseconds (µs). Command-line flags are in milliseconds and go through `ms_to_us`, which
-rounds half up to the nearest µs (``33.333`` → 33333 µs, ``33.33`` → 33330 µs, ``0.0005`` → 1 µs).
+All times are integer microseconds (µs). Command-line flags are in milliseconds and go through
+`chronofuse.units.ms_to_us`, which rounds half up to the nearest µs (``33.333`` → 33333 µs, ``33.33`` → 33330 µs,
+``0.0005`` → 1 µs).
 
 Step grid: t_k = t_0 + k·stride (k = 0, 1, ...), with t_0 = `first_step_us` (default: the window length, so the
 first window is full) and every t_k < duration_us. Step k sees the events with t in (t_k − T_win, t_k].
@@ -14,10 +15,7 @@ from typing import Any
 
 from chronofuse.errors import InputError
 
-# the default period (1/30 s rounded down to µs: window, stride and horizon) and the ms → µs rule live in
-# chronofuse.units (torch-free, shared with the envs and the CLI); re-exported here
-from chronofuse.units import DEFAULT_PERIOD_US as DEFAULT_PERIOD_US
-from chronofuse.units import ms_to_us as ms_to_us
+from chronofuse.units import DEFAULT_PERIOD_US
 
 
 @dataclass

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from chronofuse.io import BBOX_DTYPE, SYNTHETIC_CLASSES, atomic_write_json, make_events, save_labels, write_events
+from chronofuse.io import BBOX_DTYPE, SYNTHETIC_CLASSES, make_events, save_labels, write_events
+from chronofuse.fileio import atomic_write_json
 
 
 def _positions(p0: np.ndarray, v: np.ndarray, t_s: np.ndarray, lo: float, hi: np.ndarray) -> np.ndarray:

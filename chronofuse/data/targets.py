@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from chronofuse.io import BBOX_DTYPE
+from chronofuse.timegrid import half_spacing, nearest_index
+from chronofuse.units import DEFAULT_PERIOD_US
 
 #: columns of a target array
 TARGET_COLUMNS = ("class", "cx", "cy", "w", "h")
@@ -44,7 +46,7 @@ class LabelIndex:
             only the label rows' times.
     """
 
-    def __init__(self, labels: np.ndarray, tolerance_us: int | None = None, default_tolerance_us: int = 16666,
+    def __init__(self, labels: np.ndarray, tolerance_us: int | None = None, default_tolerance_us: int = DEFAULT_PERIOD_US // 2,
                  frame_times: np.ndarray | None = None):
         if labels.dtype != BBOX_DTYPE:
             raise ValueError(f"LabelIndex: expected BBOX_DTYPE labels, got {labels.dtype}")
@@ -57,29 +59,13 @@ class LabelIndex:
         self._starts = np.append(np.searchsorted(t, times, side="left"), t.size).astype(np.int64)
         self._labels = labels
         if tolerance_us is None:
-            if self.times.size >= 2:
-                tolerance_us = int(np.median(np.diff(self.times))) // 2
-            else:
-                tolerance_us = int(default_tolerance_us)
+            tolerance_us = half_spacing(self.times) if self.times.size >= 2 else int(default_tolerance_us)
         self.tolerance_us = int(tolerance_us)
         self._targets = [boxes_to_targets(labels[self._starts[i]:self._starts[i + 1]]) for i in range(self.times.size)]
 
     def nearest(self, t_query_us: np.ndarray | int) -> np.ndarray:
         """Index into `times` of the label time nearest to each query (ties → earlier), −1 if none within tolerance."""
-        q = np.atleast_1d(np.asarray(t_query_us, dtype=np.int64))
-        out = np.full(q.shape, -1, dtype=np.int64)
-        if self.times.size == 0:
-            return out
-        j = np.searchsorted(self.times, q, side="left")  # times[j-1] < q <= times[j]
-        left = np.clip(j - 1, 0, self.times.size - 1)
-        right = np.clip(j, 0, self.times.size - 1)
-        dl = np.abs(q - self.times[left])
-        dr = np.abs(self.times[right] - q)
-        best = np.where(dr < dl, right, left)
-        dist = np.minimum(dl, dr)
-        ok = dist <= self.tolerance_us
-        out[ok] = best[ok]
-        return out
+        return nearest_index(self.times, t_query_us, self.tolerance_us)
 
     def targets(self, index: int) -> np.ndarray:
         """(N, 5) targets of label time `index` (a copy); empty for index −1."""

@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from chronofuse.eval.coco import build_coco_datasets, run_cocoeval
-from chronofuse.eval.pairing import Pairs, default_tolerance, nearest_step
+from chronofuse.eval.pairing import Pairs
+from chronofuse.timegrid import half_spacing, nearest_index
 
 GROUP_NAMES3 = ("slow", "medium", "fast")
 
@@ -44,7 +45,7 @@ def displacements(pairs: Pairs, labels: dict[str, np.ndarray], motion_horizon_us
         times = np.unique(lab["t"])
         g = pairs.gt[sel]
         target = g["t"] - int(motion_horizon_us)
-        k = nearest_step(times, target, default_tolerance(times))
+        k = nearest_index(times, target, half_spacing(times))
         # label rows keyed by (track, time index)
         lab_k = np.searchsorted(times, lab["t"])
         n_t = np.int64(times.size + 1)

@@ -43,6 +43,7 @@ import numpy as np
 
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE
+from chronofuse.timegrid import half_spacing, nearest_index
 from chronofuse.perseq import SINGLE, as_sequences, as_times
 
 @dataclass
@@ -125,30 +126,6 @@ def ground_truth_times(labels: np.ndarray, extra: np.ndarray | None, rules: dict
     if rules is not None:
         rules[rule] = rules.get(rule, 0) + 1
     return t.astype(np.int64)
-
-
-def default_tolerance(times: np.ndarray) -> int:
-    """Half the median spacing of `times` (µs), 0 for fewer than two times."""
-    if times.size < 2:
-        return 0
-    return int(np.median(np.diff(times)) // 2)
-
-
-def nearest_step(steps: np.ndarray, target: np.ndarray, tol: int) -> np.ndarray:
-    """Index of the step nearest to each target within `tol` (ties: earlier step), −1 if none."""
-    out = np.full(target.size, -1, dtype=np.int64)
-    if steps.size == 0 or target.size == 0:
-        return out
-    i = np.searchsorted(steps, target, side="left")
-    left = np.clip(i - 1, 0, steps.size - 1)
-    right = np.clip(i, 0, steps.size - 1)
-    dl = np.where(i > 0, target - steps[left], np.iinfo(np.int64).max)
-    dr = np.where(i < steps.size, steps[right] - target, np.iinfo(np.int64).max)
-    pick = np.where(dr < dl, right, left)
-    d = np.minimum(dl, dr)
-    ok = d <= tol
-    out[ok] = pick[ok]
-    return out
 
 
 def _assemble(names: list[str], preds: dict[str, np.ndarray], labels: dict[str, np.ndarray],
@@ -253,10 +230,10 @@ def pair_fixed_horizon(predictions: Any, labels: Any, horizon_us: int, *, tolera
     n_untargeted = 0
     for name in names:
         taus = ground_truth_times(labs[name], ltimes.get(name), gt_rules)
-        tol[name] = default_tolerance(taus) if tolerance_us is None else int(tolerance_us)
+        tol[name] = half_spacing(taus) if tolerance_us is None else int(tolerance_us)
         steps = step_grid(name, preds, stimes, rules, taus, horizon_us)
         target = steps + horizon_us
-        j = nearest_step(taus, target, tol[name])          # GT index targeted by each step (ties: earlier τ)
+        j = nearest_index(taus, target, tol[name])          # GT index targeted by each step (ties: earlier τ)
         ok = np.flatnonzero(j >= 0)
         dist = np.abs(taus[j[ok]] - target[ok]) if ok.size else np.zeros(0, np.int64)
         # per targeted τ: the nearest step, ties → the earlier step

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from chronofuse.eval.api import evaluate_streaming
+from chronofuse.timegrid import half_spacing, nearest_index
 
 #: the keys of `targeted_sap`'s result
 SCORE_KEYS = ("sAP", "sAP50", "sAP75", "AP_small", "AP_medium", "AP_large", "AR100", "per_class", "n_images", "n_gt",
@@ -30,20 +31,16 @@ def targeted_frames(label_times: dict[str, np.ndarray], steps: dict[str, np.ndar
         if grid.size == 0 or q.size == 0:
             out[name] = np.zeros(0, np.int64)
             continue
-        half = (np.median(np.diff(grid)) / 2) if grid.size > 1 else 1
-        i = np.clip(np.searchsorted(grid, q), 1, grid.size - 1) if grid.size > 1 else np.zeros(q.size, np.int64)
-        if grid.size > 1:
-            i = np.where(np.abs(grid[i - 1] - q) <= np.abs(grid[i] - q), i - 1, i)
-        ok = np.abs(grid[i] - q) <= half
-        out[name] = np.unique(grid[i[ok]])
+        i = nearest_index(grid, q, half_spacing(grid) if grid.size > 1 else 1)
+        out[name] = np.unique(grid[i[i >= 0]])
     return out
 
 
 def half_period(label_times: dict[str, np.ndarray]) -> int:
     """Half the shortest median label period over the sequences (µs; 0 without a period): the pairing
     tolerance."""
-    d = [np.median(np.diff(np.asarray(g))) for g in label_times.values() if len(g) > 1]
-    return int(min(d) // 2) if d else 0
+    d = [half_spacing(g) for g in label_times.values() if len(g) > 1]
+    return min(d) if d else 0
 
 
 def targeted_inputs(labels: dict[str, np.ndarray], label_times: dict[str, np.ndarray],

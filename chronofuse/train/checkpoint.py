@@ -24,10 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-# the file format (tag, atomic write, validated read) is `chronofuse.checkpoint`, shared with inference
-from chronofuse.checkpoint import FORMAT as FORMAT
-from chronofuse.checkpoint import read_checkpoint as read_checkpoint
-from chronofuse.checkpoint import save_checkpoint as save_checkpoint
+from chronofuse.checkpoint import FORMAT
 from chronofuse.errors import InputError
 
 

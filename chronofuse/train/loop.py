@@ -24,10 +24,10 @@ from tqdm import tqdm
 
 from chronofuse.data import MixedBatcher, SequenceSet, open_sequences
 from chronofuse.errors import InputError
-from chronofuse.io import atomic_write_json
-from chronofuse.train.checkpoint import (load_matching_weights, read_checkpoint, rng_state, save_checkpoint,
-                                         set_rng_state)
-from chronofuse.train.config import TrainConfig, scaled_lr
+from chronofuse.fileio import atomic_write_json
+from chronofuse.train.checkpoint import load_matching_weights, rng_state, set_rng_state
+from chronofuse.checkpoint import read_checkpoint, save_checkpoint
+from chronofuse.runconfig import TrainConfig, scaled_lr
 from chronofuse.train.csvlog import CSVLog
 from chronofuse.train.distributed import (DistInfo, all_sum, any_flag, barrier, gather_objects, init_distributed,
                                           shutdown_distributed)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import torch
 
-from chronofuse.train.config import TrainConfig
+from chronofuse.runconfig import TrainConfig
 
 
 def param_groups(model: torch.nn.Module, cfg: TrainConfig, lr: float) -> list[dict]:

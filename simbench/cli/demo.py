@@ -16,7 +16,8 @@ import numpy as np
 
 from chronofuse.cli.options import add_renamed, ms_arg
 from chronofuse.errors import InputError
-from chronofuse.io import EventsReader, EventsWriter, atomic_write_bytes, atomic_write_json
+from chronofuse.io import EventsReader, EventsWriter
+from chronofuse.fileio import atomic_write_bytes, atomic_write_json
 from simbench.events import EVENT_DTYPE, PRESETS, DVSConfig, EventSimulator
 from simbench.events.synthetic import smooth_texture
 from simbench.generate.config import parse_resolution

@@ -17,7 +17,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from chronofuse.data.config import ms_to_us
+    from chronofuse.units import ms_to_us
     from chronofuse.errors import InputError
 
     h = ms_to_us(args.horizon_ms)

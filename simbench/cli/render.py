@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
 
-    from chronofuse.io import atomic_path
+    from chronofuse.fileio import atomic_path
     from simbench.sequence import SequenceSource
 
     from simbench.generate.config import parse_resolution

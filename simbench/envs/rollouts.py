@@ -35,7 +35,8 @@ from typing import Any
 import numpy as np
 
 from chronofuse.errors import InputError
-from chronofuse.io import EventsWriter, atomic_write_json, save_labels
+from chronofuse.io import EventsWriter, save_labels
+from chronofuse.fileio import atomic_write_json
 
 #: per label time of a rollout sequence (``states.npy``); times µs, positions m, velocities m/s, quaternion wxyz
 STATE_DTYPE = np.dtype([("t", "<i8"), ("cam_position_m", "<f8", (3,)), ("cam_quat_wxyz", "<f8", (4,)),

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from chronofuse.errors import InputError
-from chronofuse.io import atomic_write_json
+from chronofuse.fileio import atomic_write_json
 from simbench.generate.backends import run_pool, run_ray, run_serial
 from simbench.generate.config import SPLIT_NAMES, GenerateConfig
 from simbench.generate.devices import gpu_device_ids

@@ -24,8 +24,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from chronofuse.io import (BBOX_DTYPE, CHUNK_EVENTS, EVENT_DTYPE, SYNTHETIC_CLASSES, EventsWriter, atomic_write_json,
-                           save_labels)
+from chronofuse.io import BBOX_DTYPE, CHUNK_EVENTS, EVENT_DTYPE, SYNTHETIC_CLASSES, EventsWriter, save_labels
+from chronofuse.fileio import atomic_write_json
 from simbench.generate.frames import FramesWriter, frame_times
 from simbench.generate.plan import SequenceJob
 from simbench.generate.timers import StageTimers

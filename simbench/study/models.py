@@ -22,10 +22,12 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from chronofuse.data.config import DataConfig, ms_to_us
+from chronofuse.data.config import DataConfig
+from chronofuse.units import ms_to_us
 from chronofuse.inference import load_checkpoint
-from chronofuse.train import TrainConfig, read_log, train
-from chronofuse.train.checkpoint import read_checkpoint, save_checkpoint
+from chronofuse.runconfig import TrainConfig
+from chronofuse.train import read_log, train
+from chronofuse.checkpoint import read_checkpoint, save_checkpoint
 from simbench.generate.config import format_speed
 from simbench.study.presets import StudyPreset
 

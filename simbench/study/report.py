@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from chronofuse.io import atomic_write_bytes
+from chronofuse.fileio import atomic_write_bytes
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 

@@ -36,7 +36,7 @@ from tqdm import tqdm
 from chronofuse.baselines.kalman import KalmanConfig
 from chronofuse.errors import InputError
 from chronofuse.eval.bootstrap import replicate_aps, resample_draws
-from chronofuse.io import atomic_write_bytes, atomic_write_json
+from chronofuse.fileio import atomic_write_bytes, atomic_write_json
 from chronofuse.units import ms_to_us
 from simbench.generate.dataset import git_commit
 from simbench.resources import checkpoints_dir
