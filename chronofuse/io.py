@@ -35,8 +35,6 @@ BBOX_DTYPE = np.dtype({"names": ["t", "x", "y", "w", "h", "class_id", "track_id"
                        "formats": ["<i8", "<f4", "<f4", "<f4", "<f4", "<u4", "<u4", "<f4"],
                        "offsets": [0, 8, 12, 16, 20, 24, 28, 32], "itemsize": 40})
 assert BBOX_DTYPE.itemsize == 40
-#: the synthetic class map, class_id → name (docs/CONTRACTS.md "Labels"): the one statement of it
-SYNTHETIC_CLASSES: tuple[str, ...] = ("drone", "bird", "insect")
 
 #: number of events per HDF5 chunk (and per internal write buffer flush)
 CHUNK_EVENTS = 1 << 16

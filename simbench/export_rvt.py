@@ -33,11 +33,9 @@ from chronofuse.datasets.simbench import find_sequences
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE, EventsReader, load_labels
 from chronofuse.fileio import atomic_directory
-from chronofuse.representations import stacked_histogram
+from chronofuse.representations import COUNT_CUTOFF, NBINS, stacked_histogram
 
 DT_MS = 50
-NBINS = 10
-COUNT_CUTOFF = 10
 REPR_NAME = f"stacked_histogram_dt={DT_MS}_nbins={NBINS}"
 SPLITS = ("train", "val", "test")
 #: RVT's jitter tolerance when matching label times to the frame grid (µs)

@@ -19,6 +19,7 @@ import numpy as np
 from chronofuse.datasets.simbench import CLASS_NAMES, find_sequences
 from chronofuse.errors import InputError
 from chronofuse.io import EventsReader, load_labels
+from chronofuse.units import DEFAULT_PERIOD_US
 
 
 def track_speeds(boxes: np.ndarray) -> np.ndarray:
@@ -64,7 +65,7 @@ def _group_key(seq: Path, root: Path) -> tuple[str, str]:
     return speed, split
 
 
-def sequence_stats(seq: Path, horizon_us: int = 33333) -> dict[str, Any]:
+def sequence_stats(seq: Path, horizon_us: int = DEFAULT_PERIOD_US) -> dict[str, Any]:
     """Counts of one sequence folder: duration_us, events, boxes_per_class, speeds (px/s samples), sides (longer
     box side, px), shifts (centre shift over `horizon_us` / longer side)."""
     meta: dict[str, Any] = {}
@@ -85,7 +86,7 @@ def sequence_stats(seq: Path, horizon_us: int = 33333) -> dict[str, Any]:
             "shifts": shift_ratios(labels, horizon_us)}
 
 
-def dataset_summary(path: str | Path, horizon_us: int = 33333) -> dict[str, dict[str, Any]]:
+def dataset_summary(path: str | Path, horizon_us: int = DEFAULT_PERIOD_US) -> dict[str, dict[str, Any]]:
     """Statistics keyed ``"<speed>/<split>"`` (``-`` where the path has no such level); shifts over `horizon_us`."""
     path = Path(path)
     seqs = find_sequences(path, require=True)

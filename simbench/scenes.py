@@ -20,11 +20,8 @@ from typing import Any
 import yaml
 
 from chronofuse.errors import InputError
-from chronofuse.io import SYNTHETIC_CLASSES
+from chronofuse.classes import SYNTHETIC_CLASS_IDS as CLASS_IDS
 
-#: class ids (docs/CONTRACTS.md "Labels", `chronofuse.io.SYNTHETIC_CLASSES`)
-CLASS_IDS: dict[str, int] = {name: i for i, name in enumerate(SYNTHETIC_CLASSES)}
-CLASS_NAMES: dict[int, str] = {v: k for k, v in CLASS_IDS.items()}
 #: archetypes per class (procedural builders in `simbench.assets`)
 ARCHETYPES: dict[str, tuple[str, ...]] = {
     "drone": ("whoop", "tello", "camera"),

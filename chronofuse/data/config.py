@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from chronofuse.errors import InputError
+from chronofuse.representations import COUNT_CUTOFF, NBINS
 
 from chronofuse.units import DEFAULT_PERIOD_US
 
@@ -61,7 +62,7 @@ class DataConfig:
         first_step_us: t_0; None → `window_us`.
         label_tolerance_us: a label time counts as "at" a query time when |t_label − t_query| ≤ this (µs);
             None → half the median label period of the sequence (sequences with a single label time: `stride_us`/2).
-        nbins, count_cutoff: stacked-histogram bins per polarity and count clip (RVT: 10, 10).
+        nbins, count_cutoff: stacked-histogram bins per polarity and count clip (defaults: RVT's, `chronofuse.representations.NBINS`, `COUNT_CUTOFF`).
         pad_multiple: inputs are zero-padded at the bottom/right to a multiple of this (px).
         cache_mb: bound of the in-memory cache of histograms (MiB, per process); 0 disables it.
         augment: training augmentation.
@@ -72,8 +73,8 @@ class DataConfig:
     horizon_us: int = DEFAULT_PERIOD_US
     first_step_us: int | None = None
     label_tolerance_us: int | None = None
-    nbins: int = 10
-    count_cutoff: int = 10
+    nbins: int = NBINS
+    count_cutoff: int = COUNT_CUTOFF
     pad_multiple: int = 32
     cache_mb: float = 512.0
     augment: AugmentConfig = field(default_factory=AugmentConfig)

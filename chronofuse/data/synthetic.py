@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from chronofuse.io import BBOX_DTYPE, SYNTHETIC_CLASSES, make_events, save_labels, write_events
+from chronofuse.io import BBOX_DTYPE, make_events, save_labels, write_events
+from chronofuse.classes import NUM_SYNTHETIC_CLASSES, SYNTHETIC_CLASSES
 from chronofuse.fileio import atomic_write_json
 
 
@@ -27,7 +28,7 @@ def _positions(p0: np.ndarray, v: np.ndarray, t_s: np.ndarray, lo: float, hi: np
 
 
 def toy_sequence(height: int = 64, width: int = 64, duration_us: int = 1_000_000, label_hz: float = 60.0,
-                 n_objects: int = 2, num_classes: int = 3, seed: int = 0, noise_hz: float = 0.2,
+                 n_objects: int = 2, num_classes: int = NUM_SYNTHETIC_CLASSES, seed: int = 0, noise_hz: float = 0.2,
                  speed_px_s: tuple[float, float] = (30.0, 90.0)) -> tuple[np.ndarray, np.ndarray, dict]:
     """(events EVENT_DTYPE, labels BBOX_DTYPE, meta dict) of one toy sequence."""
     rng = np.random.default_rng(seed)
@@ -79,7 +80,7 @@ def toy_sequence(height: int = 64, width: int = 64, duration_us: int = 1_000_000
             labels[j * n_objects + o] = (tl, x0, y0, size[o], size[o], cls[o], o, 1.0)
     meta = {"generator": "chronofuse.data.synthetic.toy_sequence", "seed": int(seed), "duration_us": int(duration_us),
             "label_hz": float(label_hz), "height": int(height), "width": int(width),
-            "class_names": list(SYNTHETIC_CLASSES[:num_classes]) if num_classes <= 3 else
+            "class_names": list(SYNTHETIC_CLASSES[:num_classes]) if num_classes <= NUM_SYNTHETIC_CLASSES else
             [f"class{i}" for i in range(num_classes)],
             "objects": [{"class_id": int(cls[o]), "track_id": o, "size_px": int(size[o])} for o in range(n_objects)]}
     return events, labels, meta

@@ -16,9 +16,6 @@ from chronofuse.io import BBOX_DTYPE
 from chronofuse.timegrid import half_spacing, nearest_index
 from chronofuse.units import DEFAULT_PERIOD_US
 
-#: columns of a target array
-TARGET_COLUMNS = ("class", "cx", "cy", "w", "h")
-
 
 def boxes_to_targets(boxes: np.ndarray) -> np.ndarray:
     """`BBOX_DTYPE` boxes → (N, 5) float32 [class, cx, cy, w, h] px."""

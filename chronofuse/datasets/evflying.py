@@ -27,8 +27,8 @@ Any other shape is an `InputError` naming it.
 
 Time is in µs unless ``time_unit`` says ``"s"``, ``"ms"`` or ``"ns"`` (converted with rounding to int µs).
 Polarity -1/1 or 0/1 (any value > 0 is ON) maps to 0/1. Classes: EV-Flying's 1 bird, 2 insect, 3 drone become our
-ids 1 bird, 2 insect, 0 drone — the synthetic class map (CONTRACTS.md "Labels"). Suggested windows: 33.333 ms (the
-default).
+ids 1 bird, 2 insect, 0 drone — the synthetic class map (CONTRACTS.md "Labels"). Suggested windows: the default
+period (`chronofuse.units.DEFAULT_PERIOD_US`).
 """
 
 from __future__ import annotations
@@ -39,21 +39,23 @@ from typing import Callable
 
 import numpy as np
 
+from chronofuse.classes import SYNTHETIC_CLASS_IDS, SYNTHETIC_CLASSES
 from chronofuse.datasets.base import IndexedSequence
 from chronofuse.datasets.gen4 import bisect_left
 from chronofuse.datasets.labels_txt import read_coordinates, rows_to_boxes
 from chronofuse.errors import InputError
 from chronofuse.io import EVENT_DTYPE, WindowReads, empty_events
+from chronofuse.units import DEFAULT_PERIOD_US
 
-CLASS_NAMES = ["drone", "bird", "insect"]
+CLASS_NAMES = list(SYNTHETIC_CLASSES)
 #: EV-Flying numeric class -> our class id
-CLASS_FROM_EVFLYING = {1: 1, 2: 2, 3: 0}
+CLASS_FROM_EVFLYING = {k: SYNTHETIC_CLASS_IDS[name] for k, name in ((1, "bird"), (2, "insect"), (3, "drone"))}
 #: per-event labels of the released N×6 arrays: object id (-1 background) and our class id (-1 background)
 OBJECT_DTYPE = np.dtype([("track_id", "<i8"), ("class_id", "<i2")])
 #: released N×6 column order
 COLUMNS_6 = ("x", "y", "p", "t", "id", "class")
 HEIGHT, WIDTH = 720, 1280
-WINDOW_US = 33_333
+WINDOW_US = DEFAULT_PERIOD_US
 LABELS_FILE = "coordinates.txt"
 _UNIT = {"us": 1.0, "ms": 1e3, "s": 1e6, "ns": 1e-3}
 _ALIASES = {"t": ("t", "ts", "timestamp", "time"), "x": ("x",), "y": ("y",), "p": ("p", "polarity", "pol")}

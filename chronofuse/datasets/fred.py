@@ -40,7 +40,7 @@ into a cache ``events.h5`` (`chronofuse.io` layout, Blosc) in ``cache_dir`` (def
 ``challenging/challenging_{train,test}_split.txt``, one sequence id per line (``9`` or ``9/``). ``split=`` takes
 ``canonical_train``, ``canonical_test``, ``challenging_train``, ``challenging_test`` (looked up in ``splits_dir``,
 default ``<root>/dataset_splits``) or the name of a folder below the root (``train``, ``test``); ``split_file=``
-takes any such file. Suggested windows: 33.333 ms (the default).
+takes any such file. Suggested windows: the default period (`chronofuse.units.DEFAULT_PERIOD_US`).
 """
 
 from __future__ import annotations
@@ -60,10 +60,11 @@ from chronofuse.datasets.cache import cache_file, default_cache_dir
 from chronofuse.datasets.labels_txt import read_coordinates, rows_to_boxes
 from chronofuse.errors import InputError
 from chronofuse.io import EventsReader, EventsWriter, make_events
+from chronofuse.units import DEFAULT_PERIOD_US
 
 CLASS_NAMES = ["drone"]
 HEIGHT, WIDTH = 720, 1280
-WINDOW_US = 33_333
+WINDOW_US = DEFAULT_PERIOD_US
 LABELS_FILE = "coordinates.txt"
 RAW_BATCH_BYTES = 8 << 20
 #: HDF5 filter id of Prophesee's ECF codec (0x8ECF)

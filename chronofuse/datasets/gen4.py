@@ -50,10 +50,6 @@ ALL_CLASS_NAMES = ["pedestrian", "two-wheeler", "car", "truck", "bus", "traffic 
 CLASS_NAMES = ALL_CLASS_NAMES[:3]
 HEIGHT, WIDTH = 720, 1280
 WINDOW_US = 50_000
-#: the ``rvt-gen4`` evaluation filter at full resolution (`chronofuse.datasets.filters`)
-SKIP_TS_US = 500_000
-MIN_BOX_DIAG = 60
-MIN_BOX_SIDE = 20
 #: ``time_order`` values (module docstring)
 TIME_ORDERS = ("clamp", "strict", "as-is")
 #: events per chunk of the time-order scan
@@ -98,16 +94,6 @@ def load_boxes_npy(path: Path) -> np.ndarray:
     except Exception as exc:
         raise InputError(f"{path}: cannot read boxes ({type(exc).__name__}: {exc})") from None
     return to_bbox_dtype(arr, what=str(path))
-
-
-def prophesee_filter(boxes: np.ndarray, skip_ts_us: int = SKIP_TS_US, min_box_diag: float = MIN_BOX_DIAG,
-                     min_box_side: float = MIN_BOX_SIDE) -> np.ndarray:
-    """Prophesee's ``filter_boxes``: keep boxes with ``t > skip_ts_us``, diagonal >= `min_box_diag` and both sides
-    >= `min_box_side` (px, at the boxes' resolution)."""
-    w, h = boxes["w"].astype(np.float64), boxes["h"].astype(np.float64)
-    keep = (boxes["t"] > skip_ts_us) & (w * w + h * h >= float(min_box_diag) ** 2)
-    keep &= (w >= min_box_side) & (h >= min_box_side)
-    return boxes[keep]
 
 
 # -- .dat -------------------------------------------------------------------------------------------------------

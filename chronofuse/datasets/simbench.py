@@ -10,7 +10,8 @@ import numpy as np
 
 from chronofuse.datasets.base import Sequence
 from chronofuse.errors import InputError
-from chronofuse.io import SYNTHETIC_CLASSES, EventsReader, load_labels
+from chronofuse.classes import SYNTHETIC_CLASSES
+from chronofuse.io import EventsReader, load_labels
 
 #: synthetic class map (docs/CONTRACTS.md "Labels")
 CLASS_NAMES = list(SYNTHETIC_CLASSES)

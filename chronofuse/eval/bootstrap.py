@@ -23,8 +23,7 @@ import numpy as np
 
 from chronofuse.eval.coco import make_cocoeval
 
-#: COCO's IoU thresholds .50:.05:.95 and recall points 0:.01:1
-IOU_THRS = np.linspace(0.5, 0.95, 10)
+#: COCO's recall points 0:.01:1
 REC_THRS = np.linspace(0.0, 1.0, 101)
 
 

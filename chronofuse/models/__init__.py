@@ -13,6 +13,7 @@ rvt = from_rvt_state_dict(read_rvt_checkpoint("rvt-t.ckpt"), "tiny", partition_s
 
 from __future__ import annotations
 
+from chronofuse.classes import NUM_SYNTHETIC_CLASSES
 from chronofuse.models.config import MODEL_SIZES, VARIANTS, ModelConfig, get_config
 from chronofuse.models.detector import SCORE_MODES, Detector, DetectorState
 from chronofuse.models.nms import batched_nms, box_iou_xyxy, nms
@@ -24,7 +25,8 @@ __all__ = ["MODEL_SIZES", "SCORE_MODES", "VARIANTS", "ModelConfig", "Detector", 
            "from_rvt_state_dict", "is_rvt_state_dict", "read_rvt_checkpoint", "to_rvt_state_dict"]
 
 
-def build_model(size: str = "nano", variant: str = "chronofuse", num_classes: int = 3, **overrides) -> Detector:
+def build_model(size: str = "nano", variant: str = "chronofuse", num_classes: int = NUM_SYNTHETIC_CLASSES,
+                **overrides) -> Detector:
     """A detector of preset `size` (nano, tiny, small, base) and `variant` (rvt, ft-only, chronofuse,
     chronofuse-nores); `overrides` replace `ModelConfig` fields. ValueError on unknown names."""
     if variant not in VARIANTS:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from chronofuse.classes import NUM_SYNTHETIC_CLASSES
+
 #: detector variants: name -> (uses_fusion, future_targets, fusion_residual)
 VARIANTS: dict[str, tuple[bool, bool, bool]] = {
     "rvt": (False, False, False),              # RVT baseline, trained on observation-time targets
@@ -46,7 +48,7 @@ class ModelConfig:
     fpn_depth: float = 0.67
     fpn_in_stages: tuple[int, int, int] = (2, 3, 4)
     depthwise: bool = False
-    num_classes: int = 3
+    num_classes: int = NUM_SYNTHETIC_CLASSES
     fusion_init: str = "paper"
 
     def __post_init__(self) -> None:
@@ -114,7 +116,7 @@ MODEL_SIZES: dict[str, ModelConfig] = {
 }
 
 
-def get_config(size: str, num_classes: int = 3, **overrides) -> ModelConfig:
+def get_config(size: str, num_classes: int = NUM_SYNTHETIC_CLASSES, **overrides) -> ModelConfig:
     """The preset `size` with `num_classes` and any field overrides (ValueError on an unknown name)."""
     if size not in MODEL_SIZES:
         raise ValueError(f"unknown model size {size!r}; choose from {sorted(MODEL_SIZES)}")

@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from chronofuse.classes import NUM_SYNTHETIC_CLASSES
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE
 from chronofuse.representations import COUNT_CUTOFF, HISTOGRAM_CHANNELS, stacked_histogram
@@ -198,8 +199,8 @@ class StreamingDetectionEnv(gym.Env):
                  duration_us: int = 2_000_000, stride_us: int = STRIDE_US, window_us: int | None = None,
                  horizon_us: int = STRIDE_US, latency: str = "fixed", latency_sigma: float = 0.3,
                  max_latency_us: int | None = None, max_boxes: int = 16, iou_threshold: float = 0.5,
-                 lambda_px: float = 1.0, dvs: Any = "clean", label_hz: float = 60.0, num_classes: int = 3,
-                 render_mode: str | None = None):
+                 lambda_px: float = 1.0, dvs: Any = "clean", label_hz: float = 60.0,
+                 num_classes: int = NUM_SYNTHETIC_CLASSES, render_mode: str | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise InputError(f"render_mode {render_mode!r}: supported: rgb_array")
         if latency not in LATENCY_MODES:

@@ -24,7 +24,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from chronofuse.io import BBOX_DTYPE, CHUNK_EVENTS, EVENT_DTYPE, SYNTHETIC_CLASSES, EventsWriter, save_labels
+from chronofuse.io import BBOX_DTYPE, CHUNK_EVENTS, EVENT_DTYPE, EventsWriter, save_labels
+from chronofuse.classes import SYNTHETIC_CLASSES
 from chronofuse.fileio import atomic_write_json
 from simbench.generate.frames import FramesWriter, frame_times
 from simbench.generate.plan import SequenceJob

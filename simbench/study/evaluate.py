@@ -26,7 +26,8 @@ from chronofuse.eval.api import EvalConfig, class_ids_of, coco_datasets_of, make
 from chronofuse.eval.bootstrap import Matches, coco_matches
 from chronofuse.eval.targeted import targeted_inputs, targeted_sap
 from chronofuse.inference import predict_sequence
-from chronofuse.io import BBOX_DTYPE, SYNTHETIC_CLASSES
+from chronofuse.io import BBOX_DTYPE
+from chronofuse.classes import SYNTHETIC_CLASSES
 from chronofuse.fileio import atomic_write_bytes
 from simbench.generate.config import speed_dirname
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
+from chronofuse.classes import NUM_SYNTHETIC_CLASSES
 from chronofuse.data.config import DataConfig
 from chronofuse.units import ms_to_us
 from chronofuse.inference import load_checkpoint
@@ -74,7 +75,7 @@ def train_config(preset: StudyPreset, spec: ModelSpec, train_dir: Path, steps: i
     steps = int(steps)
     gated = spec.variant == "chronofuse"  # the residual module: the one `fusion_init` and the warm-up apply to
     return TrainConfig(data_dir=str(train_dir), split="train", val_split="val", speeds=speeds, variant=spec.variant,
-                       size=preset.size, num_classes=3, data=data_config(preset), steps=steps,
+                       size=preset.size, num_classes=NUM_SYNTHETIC_CLASSES, data=data_config(preset), steps=steps,
                        fusion_init=preset.fusion_init if gated else "paper",
                        fusion_warmup_steps=preset.fusion_warmup_steps if gated and init is not None else 0,
                        val_sap_every=min(int(preset.val_sap_every if init is None else preset.val_sap_every_finetune),
