@@ -14,6 +14,8 @@ import torch
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_path
 
+__all__ = ["FORMAT", "read_checkpoint", "save_checkpoint"]
+
 FORMAT = "chronofuse.train/1"
 
 

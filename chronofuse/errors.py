@@ -7,6 +7,8 @@ into a one-line message on stderr and exit code 2. It subclasses `ValueError`, s
 
 from __future__ import annotations
 
+__all__ = ["InputError"]
+
 
 class InputError(ValueError):
     """Bad user input: a missing/corrupt/truncated file, a wrong dtype or shape, an impossible argument."""

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+__all__ = ["atomic_directory", "atomic_path", "atomic_write_bytes", "atomic_write_json", "file_sha256"]
+
 
 def atomic_path(path: Path) -> Path:
     """A temporary sibling of `path` (same folder, so `os.replace` is atomic)."""

@@ -22,6 +22,8 @@ from chronofuse.datasets import Sequence
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE
 
+__all__ = ["detections_to_boxes", "load_checkpoint", "predict_sequence", "predict_steps"]
+
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
                     partition_split_32: int | None = None):

@@ -29,6 +29,10 @@ import numpy as np
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_path
 
+__all__ = ["BBOX_DTYPE", "CHUNK_EVENTS", "EVENT_DTYPE", "EventsReader", "EventsWriter", "WindowReads", "empty_events",
+           "load_labels", "make_events", "ms_to_idx_from_times", "read_events", "save_labels", "validate_boxes",
+           "validate_events", "write_events"]
+
 EVENT_DTYPE = np.dtype([("t", "<i8"), ("x", "<u2"), ("y", "<u2"), ("p", "u1")])
 #: Prophesee's box dtype (explicit offsets, 4 trailing pad bytes: itemsize 40, as in RVT and the Gen1/Gen4 toolbox)
 BBOX_DTYPE = np.dtype({"names": ["t", "x", "y", "w", "h", "class_id", "track_id", "class_confidence"],

@@ -13,6 +13,8 @@ import numpy as np
 from chronofuse.errors import InputError
 from chronofuse.io import EVENT_DTYPE
 
+__all__ = ["COUNT_CUTOFF", "HISTOGRAM_CHANNELS", "NBINS", "stacked_histogram"]
+
 #: RVT defaults
 NBINS = 10
 COUNT_CUTOFF = 10

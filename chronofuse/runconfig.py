@@ -13,6 +13,8 @@ from typing import Any
 from chronofuse.data.config import DataConfig
 from chronofuse.errors import InputError
 
+__all__ = ["RVT_BASE_BATCH", "RVT_BASE_LR", "SELECT_METRICS", "TrainConfig", "scaled_lr"]
+
 #: RVT's reference recipe (config/general.yaml, Gen1): lr 2e-4 at batch 8, AdamW without weight decay, OneCycle
 #: (linear, pct_start 0.005, div 25, final lr = max lr / 1e4, no momentum cycling), gradient clipping at 1.0.
 #: RVT trains 400k steps, so its 0.005 is 2,000 warmup steps; our runs are 10²–10⁴ steps: pct_start defaults to

@@ -11,6 +11,8 @@ from decimal import ROUND_HALF_UP, Decimal, InvalidOperation
 
 from chronofuse.errors import InputError
 
+__all__ = ["DEFAULT_PERIOD_US", "ms_to_us"]
+
 #: 1/30 s rounded down to µs: the default window, stride and horizon of the data pipeline and the envs' step
 DEFAULT_PERIOD_US = 33333
 

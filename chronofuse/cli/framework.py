@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 from chronofuse.errors import InputError
 
+__all__ = ["BAD_INPUT_ERRORS", "Subcommand", "build_parser", "run_cli"]
+
 #: exceptions treated as bad input (exit 2) rather than internal errors (exit 1); a bare ValueError is a bug (exit 1):
 #: code that rejects what the user gave raises `InputError`
 BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (InputError, FileNotFoundError, NotADirectoryError,

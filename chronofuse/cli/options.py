@@ -18,6 +18,8 @@ from typing import Any
 from chronofuse.errors import InputError
 from chronofuse.units import DEFAULT_PERIOD_US, ms_to_us
 
+__all__ = ["PERIOD_MS", "add_device", "add_partition_split", "add_renamed", "count_or_none", "ms_arg", "resolve_device"]
+
 #: the default window, stride and Δ of every ``--*-ms`` flag (ms, as printed): the label period, 33.333
 PERIOD_MS = f"{DEFAULT_PERIOD_US / 1000:g}"
 

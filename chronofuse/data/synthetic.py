@@ -18,6 +18,8 @@ from chronofuse.io import BBOX_DTYPE, make_events, save_labels, write_events
 from chronofuse.classes import NUM_SYNTHETIC_CLASSES, SYNTHETIC_CLASSES
 from chronofuse.fileio import atomic_write_json
 
+__all__ = ["toy_sequence", "write_toy_dataset", "write_toy_sequence"]
+
 
 def _positions(p0: np.ndarray, v: np.ndarray, t_s: np.ndarray, lo: float, hi: np.ndarray) -> np.ndarray:
     """Bouncing positions (T, 2) in [lo, hi] for p(t) = p0 + v·t with reflections."""

@@ -56,7 +56,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from chronofuse.datasets.base import IndexedSequence
-from chronofuse.datasets.cache import cache_file, default_cache_dir
+from chronofuse.datasets.cache import cache_file
 from chronofuse.datasets.labels_txt import read_coordinates, rows_to_boxes
 from chronofuse.errors import InputError
 from chronofuse.io import EventsReader, EventsWriter, make_events
@@ -462,7 +462,8 @@ def open_sequence(path: Path, class_map: dict[str, int] | None = None, class_nam
         class_map: drone model name -> class id (case-insensitive); default: every model -> 0 (``drone``).
         class_names: names for the ids of `class_map` (default ``["drone"]``, or the map's keys by id).
         events: events file to use (default: `find_events`).
-        cache_dir: where decoded ``.raw``/``.hdf5`` files are cached (default `default_cache_dir`).
+        cache_dir: where decoded ``.raw``/``.hdf5`` files are cached (default
+            `chronofuse.datasets.cache.default_cache_dir`).
         labels_file: boxes file name inside the folder (``coordinates.txt``).
         time_origin: ``"metavision"`` (default; the SDK's timestamp shift, see the module docstring), ``"raw"``
             (stored times), ``"first_event"`` (time from the first event). ``"sdk"`` = ``"metavision"``.
@@ -651,6 +652,6 @@ def find_sequences(root: Path, split_file: str | Path | None = None, split: str 
 
 
 __all__ = ["CLASS_NAMES", "SPLIT_FILES", "TIME_ORIGINS", "cache_path", "decode_evt3_to_h5",
-           "decode_prophesee_hdf5_to_h5", "default_cache_dir", "find_events", "find_sequences", "first_time_high",
+           "decode_prophesee_hdf5_to_h5", "find_events", "find_sequences", "first_time_high",
            "is_prophesee_hdf5", "iter_prophesee_hdf5", "metavision_time_shift", "open_sequence", "raw_header",
            "read_split_file"]

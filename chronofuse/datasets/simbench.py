@@ -13,6 +13,8 @@ from chronofuse.errors import InputError
 from chronofuse.classes import SYNTHETIC_CLASSES
 from chronofuse.io import EventsReader, load_labels
 
+__all__ = ["CLASS_NAMES", "find_sequences", "label_grid", "open_sequence", "sequence_label_times"]
+
 #: synthetic class map (docs/CONTRACTS.md "Labels")
 CLASS_NAMES = list(SYNTHETIC_CLASSES)
 

@@ -7,11 +7,14 @@
     res["sAP"], res["sAP50"], res["sAP75"], res["per_class"]             # percent
 
 Pairing rules: `chronofuse.eval.pairing`; worker schedule: `chronofuse.eval.streaming`; COCO conventions:
-`chronofuse.eval.coco`; motion groups and recovery fraction: `chronofuse.eval.motion`.
+`chronofuse.eval.coco`; motion groups and recovery fraction: `chronofuse.eval.motion`; sequence-bootstrap intervals
+from per-image COCO matches (`coco_matches` → `resample_draws` → `replicate_aps` → `percentile_ci`):
+`chronofuse.eval.bootstrap`; the category ids a pairing is scored on: `class_ids_of`.
 """
 
-from chronofuse.eval.api import (EvalConfig, apply_filters, coco_datasets_of, evaluate_streaming, format_markdown,
-                                 make_pairs)
+from chronofuse.eval.api import (EvalConfig, apply_filters, class_ids_of, coco_datasets_of, evaluate_streaming,
+                                 format_markdown, make_pairs)
+from chronofuse.eval.bootstrap import Matches, coco_matches, percentile_ci, replicate_aps, resample_draws
 from chronofuse.eval.coco import CocoResult, build_coco_datasets, coco_metrics, run_cocoeval
 from chronofuse.eval.motion import displacements, motion_group_ap, recovery_fraction, split_groups
 from chronofuse.eval.pairing import Pairs, pair_fixed_horizon, pair_streaming
@@ -19,8 +22,8 @@ from chronofuse.eval.streaming import RuntimeModel, simulate_worker
 from chronofuse.eval.targeted import targeted_frames, targeted_inputs, targeted_sap
 from chronofuse.eval.tuning import tune_kalman
 
-__all__ = ["CocoResult", "EvalConfig", "Pairs", "RuntimeModel", "apply_filters", "build_coco_datasets",
-           "coco_datasets_of", "coco_metrics", "displacements", "evaluate_streaming", "format_markdown", "make_pairs",
-           "motion_group_ap", "pair_fixed_horizon", "pair_streaming", "recovery_fraction", "run_cocoeval",
-           "simulate_worker", "split_groups", "targeted_frames", "targeted_inputs", "targeted_sap",
-           "tune_kalman"]
+__all__ = ["CocoResult", "EvalConfig", "Matches", "Pairs", "RuntimeModel", "apply_filters", "build_coco_datasets",
+           "class_ids_of", "coco_datasets_of", "coco_matches", "coco_metrics", "displacements", "evaluate_streaming",
+           "format_markdown", "make_pairs", "motion_group_ap", "pair_fixed_horizon", "pair_streaming", "percentile_ci",
+           "recovery_fraction", "replicate_aps", "resample_draws", "run_cocoeval", "simulate_worker", "split_groups",
+           "targeted_frames", "targeted_inputs", "targeted_sap", "tune_kalman"]

@@ -8,9 +8,9 @@ interpolated precision at 101 recall points) does. So we run pycocotools' `evalu
 maxDets 100) and re-accumulate with image weights; with all weights 1 this *is* COCO's `accumulate()` (tested to
 1e-12 against pycocotools' AP), and integer weights equal COCOeval on a dataset with those images duplicated.
 
-`paired_bootstrap` draws the same sequence resamples for several methods, so that differences between methods
-(e.g. ChronoFuse − RVT) get a CI that accounts for their correlation; the interval is the percentile interval of
-the replicates (2.5 %, 97.5 %).
+`resample_draws` gives sequence resamples that serve several methods alike (paired), so that differences between
+methods (e.g. ChronoFuse − RVT) get a CI that accounts for their correlation; `replicate_aps` scores one method on
+them and `percentile_ci` gives the percentile interval of the replicates (2.5 %, 97.5 % by default).
 """
 
 from __future__ import annotations

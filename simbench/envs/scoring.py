@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from chronofuse.baselines.association import iou_matrix
+from chronofuse.baselines import iou_matrix
 
 
 def f1_at_iou(pred: np.ndarray, gt: np.ndarray, iou_threshold: float = 0.5) -> tuple[float, int, int, int]:

@@ -16,15 +16,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from chronofuse.baselines import extrapolate
-from chronofuse.baselines.kalman import KalmanConfig
-from chronofuse.data.windows import step_times
+from chronofuse.baselines import KalmanConfig, extrapolate
+from chronofuse.data import step_times
 from chronofuse.datasets import find_sequences, load_sequence
 from chronofuse.datasets.simbench import sequence_label_times
-from chronofuse.eval import evaluate_streaming, tune_kalman
-from chronofuse.eval.api import EvalConfig, class_ids_of, coco_datasets_of, make_pairs
-from chronofuse.eval.bootstrap import Matches, coco_matches
-from chronofuse.eval.targeted import targeted_inputs, targeted_sap
+from chronofuse.eval import (EvalConfig, Matches, class_ids_of, coco_datasets_of, coco_matches, evaluate_streaming,
+                             make_pairs, targeted_inputs, targeted_sap, tune_kalman)
 from chronofuse.inference import predict_sequence
 from chronofuse.io import BBOX_DTYPE
 from chronofuse.classes import SYNTHETIC_CLASSES

@@ -23,7 +23,7 @@ import torch
 from tqdm import tqdm
 
 from chronofuse.classes import NUM_SYNTHETIC_CLASSES
-from chronofuse.data.config import DataConfig
+from chronofuse.data import DataConfig
 from chronofuse.units import ms_to_us
 from chronofuse.inference import load_checkpoint
 from chronofuse.runconfig import TrainConfig

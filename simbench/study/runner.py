@@ -33,9 +33,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from chronofuse.baselines.kalman import KalmanConfig
+from chronofuse.baselines import KalmanConfig
 from chronofuse.errors import InputError
-from chronofuse.eval.bootstrap import replicate_aps, resample_draws
+from chronofuse.eval import replicate_aps, resample_draws
 from chronofuse.fileio import atomic_write_bytes, atomic_write_json
 from chronofuse.units import ms_to_us
 from simbench.generate.dataset import git_commit

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from chronofuse.eval.bootstrap import percentile_ci
+from chronofuse.eval import percentile_ci
 
 #: (name, minuend row, subtrahend row): the comparisons of the paper's claims
 DIFFERENCES = (
