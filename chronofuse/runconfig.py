@@ -99,6 +99,13 @@ class TrainConfig:
     init: str | None = None
 
     def validate(self) -> "TrainConfig":
+        """Check every field (`InputError` naming the first bad one); returns self."""
+        self._validate_numbers()
+        self._validate_choices()
+        self.data.validate()
+        return self
+
+    def _validate_numbers(self) -> None:
         if not self.data_dir:
             raise InputError("train: --data is required")
         for name in ("steps", "batch_size", "seq_len"):
@@ -115,6 +122,8 @@ class TrainConfig:
             raise InputError("train: need 0 < pct_start < 1 and positive div factors")
         if not (self.fusion_lr_mult > 0 and math.isfinite(self.fusion_lr_mult)):
             raise InputError(f"train: fusion_lr_mult must be a positive number, got {self.fusion_lr_mult}")
+
+    def _validate_choices(self) -> None:
         if self.select not in SELECT_METRICS:
             raise InputError(f"train: select must be one of {', '.join(SELECT_METRICS)}, got {self.select!r}")
         if self.select == "val_sAP" and not self.val_sap_every:
@@ -127,8 +136,6 @@ class TrainConfig:
             raise InputError(f"train: partition_split_32 must be 1, 2 or 4, got {self.partition_split_32}")
         if self.threads is not None and self.threads < 1:
             raise InputError(f"train: threads must be >= 1, got {self.threads}")
-        self.data.validate()
-        return self
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from chronofuse.cli.options import PERIOD_MS, add_device, add_partition_split, count_or_none, resolve_device
 from chronofuse.units import ms_to_us
@@ -79,14 +80,10 @@ def _kalman_config(path: str):
     return KalmanConfig(**d)
 
 
-def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from chronofuse.baselines import extrapolate
+def _check_args(args: argparse.Namespace) -> tuple[int, Any]:
+    """The flag combinations `run` refuses (`InputError`); returns (horizon Δ µs, the runtime model or None)."""
     from chronofuse.errors import InputError
-    from chronofuse.eval import EvalConfig, RuntimeModel, evaluate_streaming, format_markdown
-    from chronofuse.eval.runner import load_ground_truth, load_predictions, predict_with_checkpoint, save_predictions
-    from chronofuse.fileio import atomic_write_json
+    from chronofuse.eval import RuntimeModel
 
     if (args.ckpt is None) == (args.predictions is None):
         raise InputError("give exactly one of --ckpt and --predictions")
@@ -104,10 +101,16 @@ def run(args: argparse.Namespace) -> int:
             runtime_model = RuntimeModel.parse(args.runtime)
     elif args.runtime is not None:
         raise InputError("--runtime is only used with --protocol streaming")
-    out = Path(args.out)
-    if out.parent and not out.parent.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-    gt = load_ground_truth(args.data, args.format, None if args.split == "none" else args.split, args.speeds)
+    if args.kalman_config is not None and args.baseline != "kalman":
+        raise InputError("--kalman-config needs --baseline kalman")
+    return horizon, runtime_model
+
+
+def _predictions(args: argparse.Namespace, gt: Any, runtime_model: Any) -> tuple[dict, dict, dict, Any]:
+    """(predictions, step times, runtimes, the checkpoint's TrainConfig or None) from --ckpt or --predictions."""
+    from chronofuse.errors import InputError
+    from chronofuse.eval.runner import load_predictions, predict_with_checkpoint, save_predictions
+
     cfg_train = None
     if args.ckpt is not None:
         preds, steps, rts, cfg_train = predict_with_checkpoint(
@@ -123,8 +126,37 @@ def run(args: argparse.Namespace) -> int:
         if missing:
             raise InputError(f"--runtime measured: no measured runtimes for sequence {missing[0]!r} "
                              "(use --ckpt, or a predictions file with runtime_us/<seq>)")
-    if args.kalman_config is not None and args.baseline != "kalman":
-        raise InputError("--kalman-config needs --baseline kalman")
+    return preds, steps, rts, cfg_train
+
+
+def _provenance(args: argparse.Namespace, cfg_train: Any) -> dict[str, Any]:
+    """The ``command`` (and, with --ckpt, ``model``) entries of the result file."""
+    rec: dict[str, Any] = {"command": {"data": str(args.data), "format": args.format, "split": args.split,
+                                       "ckpt": args.ckpt, "predictions": args.predictions, "baseline": args.baseline,
+                                       "runtime": args.runtime, "horizon_ms": args.horizon_ms}}
+    if args.ckpt is not None:
+        rec["command"].update({"score": args.score, "max_det": args.max_det, "pre_nms_topk": args.pre_nms_topk,
+                               "partition_split": args.partition_split})
+    if cfg_train is not None:
+        rec["model"] = {"variant": getattr(cfg_train, "variant", None), "size": getattr(cfg_train, "size", None),
+                        "train_horizon_us": getattr(getattr(cfg_train, "data", None), "horizon_us", None)}
+    return rec
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from chronofuse.baselines import extrapolate
+    from chronofuse.eval import EvalConfig, evaluate_streaming, format_markdown
+    from chronofuse.eval.runner import load_ground_truth
+    from chronofuse.fileio import atomic_write_json
+
+    horizon, runtime_model = _check_args(args)
+    out = Path(args.out)
+    if out.parent and not out.parent.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+    gt = load_ground_truth(args.data, args.format, None if args.split == "none" else args.split, args.speeds)
+    preds, steps, rts, cfg_train = _predictions(args, gt, runtime_model)
     if args.baseline != "none":
         bcfg = _kalman_config(args.kalman_config) if args.kalman_config else None
         preds = extrapolate(preds, horizon, method=args.baseline, config=bcfg, step_times=steps or None)
@@ -135,15 +167,7 @@ def run(args: argparse.Namespace) -> int:
     res = evaluate_streaming(preds, gt.labels, horizon, protocol=args.protocol,
                              runtimes=runtime_model if runtime_model is not None else rts,
                              label_times=gt.label_times or None, step_times=steps or None, config=cfg)
-    res["command"] = {"data": str(args.data), "format": args.format, "split": args.split,
-                      "ckpt": args.ckpt, "predictions": args.predictions, "baseline": args.baseline,
-                      "runtime": args.runtime, "horizon_ms": args.horizon_ms}
-    if args.ckpt is not None:
-        res["command"].update({"score": args.score, "max_det": args.max_det, "pre_nms_topk": args.pre_nms_topk,
-                               "partition_split": args.partition_split})
-    if cfg_train is not None:
-        res["model"] = {"variant": getattr(cfg_train, "variant", None), "size": getattr(cfg_train, "size", None),
-                        "train_horizon_us": getattr(getattr(cfg_train, "data", None), "horizon_us", None)}
+    res.update(_provenance(args, cfg_train))
     atomic_write_json(out, res)
     name = args.baseline if args.baseline != "none" else (Path(args.ckpt or args.predictions).stem)
     print(format_markdown([(f"{name} @ {horizon / 1000:g} ms ({args.protocol})", res)]))

@@ -88,6 +88,17 @@ class NpyEvents(WindowReads):
         self._id = self._cls = None
         self.height, self.width = int(height), int(width)
         self.factor = _UNIT[time_unit]
+        cols = self._columns(arr, columns)
+        for k in "txyp":
+            if cols[k].dtype.kind not in "iuf":
+                raise InputError(f"{self.path}: events field {k!r} is not numeric ({cols[k].dtype})")
+        self._t, self._x, self._y, self._p = cols["t"], cols["x"], cols["y"], cols["p"]
+        self.num_events = int(self._t.shape[0])
+        self._int_us = self._t.dtype.kind in "iu" and self.factor == 1.0
+
+    def _columns(self, arr: np.ndarray, columns: str | None) -> dict[str, np.ndarray]:
+        """The t, x, y, p columns of a structured, N×6 (released) or N×4 array; sets `layout` (and the per-event
+        object ids and classes of the N×6 layout)."""
         if arr.dtype.names:
             if arr.ndim != 1:
                 raise InputError(f"{self.path}: structured events must be 1-D, got shape {arr.shape}")
@@ -98,30 +109,26 @@ class NpyEvents(WindowReads):
                     raise InputError(f"{self.path}: events lack field {k!r} (fields: {list(arr.dtype.names)})")
                 cols[k] = arr[hit]
             self.layout = "structured"
-        elif arr.ndim == 2 and arr.shape[1] == 6:
+            return cols
+        if arr.ndim == 2 and arr.shape[1] == 6:
             if arr.dtype.kind not in "iuf":
                 raise InputError(f"{self.path}: non-numeric events dtype {arr.dtype}")
             cols = {k: arr[:, i] for i, k in enumerate(COLUMNS_6)}
             self._id, self._cls = cols.pop("id"), cols.pop("class")
             self.layout = "xypt-id-class"
-        else:
-            if arr.ndim != 2 or arr.shape[1] != 4:
-                raise InputError(f"{self.path}: expected the released float64 N×6 array (x, y, p, t_us, id, class), "
-                                 f"N×4 columns or a structured array, got shape {arr.shape}")
-            if arr.dtype.kind not in "iuf":
-                raise InputError(f"{self.path}: non-numeric events dtype {arr.dtype}")
-            if columns is None:
-                columns = self._detect(arr)
-            if columns not in ("txyp", "xytp"):
-                raise InputError(f"columns must be 'txyp' or 'xytp', got {columns!r}")
-            cols = {k: arr[:, i] for i, k in enumerate(columns)}
-            self.layout = columns
-        for k in "txyp":
-            if cols[k].dtype.kind not in "iuf":
-                raise InputError(f"{self.path}: events field {k!r} is not numeric ({cols[k].dtype})")
-        self._t, self._x, self._y, self._p = cols["t"], cols["x"], cols["y"], cols["p"]
-        self.num_events = int(self._t.shape[0])
-        self._int_us = self._t.dtype.kind in "iu" and self.factor == 1.0
+            return cols
+        if arr.ndim != 2 or arr.shape[1] != 4:
+            raise InputError(f"{self.path}: expected the released float64 N×6 array (x, y, p, t_us, id, class), "
+                             f"N×4 columns or a structured array, got shape {arr.shape}")
+        if arr.dtype.kind not in "iuf":
+            raise InputError(f"{self.path}: non-numeric events dtype {arr.dtype}")
+        if columns is None:
+            columns = self._detect(arr)
+        if columns not in ("txyp", "xytp"):
+            raise InputError(f"columns must be 'txyp' or 'xytp', got {columns!r}")
+        cols = {k: arr[:, i] for i, k in enumerate(columns)}
+        self.layout = columns
+        return cols
 
     def _detect(self, arr: np.ndarray) -> str:
         m0, m2 = _nondecreasing(arr[:, 0]), _nondecreasing(arr[:, 2])

@@ -452,6 +452,62 @@ def _cached_reader(src: Path, kind: str, cache_dir: str | Path | None, height: i
     return EventsReader(target)
 
 
+def _open_events(ev_path: Path, time_origin: str, cache_dir: str | Path | None, height: int | None,
+                 width: int | None) -> tuple[str, Any, int, str, list[str]]:
+    """A reader of a FRED events file (EVT3 ``.raw`` and Prophesee HDF5 through the decoded cache, or our
+    ``events.h5``) and its time origin: (source, reader, shift µs, where the shift comes from, warnings)."""
+    warnings: list[str] = []
+    shift, shift_source = 0, "none"
+    if ev_path.suffix.lower() == ".raw":
+        source = "evt3"
+        reader = _cached_reader(ev_path, "evt3", cache_dir, height, width)
+        if time_origin in ("metavision", "sdk"):
+            shift, shift_source, warnings = metavision_time_shift(ev_path)
+    elif not _has_events_group(ev_path) and (is_prophesee_hdf5(ev_path) or ev_path.suffix.lower() == ".hdf5"):
+        source = "prophesee-hdf5"
+        info = prophesee_hdf5_info(ev_path)
+        reader = _cached_reader(ev_path, "hdf5", cache_dir, height, width)
+        if time_origin in ("metavision", "sdk") and info["time_shift"] is not None:
+            shift, shift_source = int(info["time_shift"]), "hdf5_time_shift"
+    else:
+        source = "h5"
+        reader = EventsReader(ev_path, height=height or HEIGHT, width=width or WIDTH)
+    if time_origin == "first_event":
+        shift, shift_source = (int(reader.t_first), "first_event") if reader.num_events else (0, "none")
+    if reader.num_events and shift > reader.t_first:
+        warnings.append(f"time shift {shift} µs ({shift_source}) is after the first event ({reader.t_first} µs); "
+                        f"events before it get negative times")
+    return source, reader, int(shift), shift_source, warnings
+
+
+def _shifted_readers(reader: Any, offset: int) -> tuple[Any, Any]:
+    """`reader`'s read(t0, t1) and read_index(i0, i1) with times moved by −`offset` µs (stored time − offset)."""
+
+    def read(t0: int, t1: int) -> np.ndarray:
+        ev = reader.read(t0 + offset, t1 + offset)
+        if offset:
+            ev["t"] -= offset
+        return ev
+
+    def read_index(i0: int, i1: int) -> np.ndarray:
+        ev = reader.read_index(i0, i1)
+        if offset:
+            ev["t"] -= offset
+        return ev
+
+    return read, read_index
+
+
+def _class_names(class_map: dict[str, int] | None, class_names: list[str] | None) -> list[str]:
+    """The class names of a sequence: given, ``["drone"]`` without a `class_map`, else the map's keys by id."""
+    if class_names is not None:
+        return list(class_names)
+    if class_map is None:
+        return list(CLASS_NAMES)
+    n = max(class_map.values()) + 1 if class_map else 1
+    return [", ".join(sorted(k for k, v in class_map.items() if v == i)) or str(i) for i in range(n)]
+
+
 def open_sequence(path: Path, class_map: dict[str, int] | None = None, class_names: list[str] | None = None,
                   events: str | Path | None = None, cache_dir: str | Path | None = None,
                   labels_file: str = LABELS_FILE, time_origin: str = "metavision", height: int | None = None,
@@ -482,49 +538,10 @@ def open_sequence(path: Path, class_map: dict[str, int] | None = None, class_nam
         raise InputError(f"{path}: no events (expected Event/events.hdf5, Event/events.raw or an HDF5 with /events)")
     if not ev_path.is_file():
         raise InputError(f"{ev_path}: events file not found")
-    warnings: list[str] = []
-    shift, shift_source = 0, "none"
-    if ev_path.suffix.lower() == ".raw":
-        source = "evt3"
-        reader = _cached_reader(ev_path, "evt3", cache_dir, height, width)
-        if time_origin in ("metavision", "sdk"):
-            shift, shift_source, warnings = metavision_time_shift(ev_path)
-    elif not _has_events_group(ev_path) and (is_prophesee_hdf5(ev_path) or ev_path.suffix.lower() == ".hdf5"):
-        source = "prophesee-hdf5"
-        info = prophesee_hdf5_info(ev_path)
-        reader = _cached_reader(ev_path, "hdf5", cache_dir, height, width)
-        if time_origin in ("metavision", "sdk") and info["time_shift"] is not None:
-            shift, shift_source = int(info["time_shift"]), "hdf5_time_shift"
-    else:
-        source = "h5"
-        reader = EventsReader(ev_path, height=height or HEIGHT, width=width or WIDTH)
-    if time_origin == "first_event":
-        shift, shift_source = (int(reader.t_first), "first_event") if reader.num_events else (0, "none")
-    if reader.num_events and shift > reader.t_first:
-        warnings.append(f"time shift {shift} µs ({shift_source}) is after the first event ({reader.t_first} µs); "
-                        f"events before it get negative times")
-    offset = int(shift)
-
-    def read(t0: int, t1: int) -> np.ndarray:
-        ev = reader.read(t0 + offset, t1 + offset)
-        if offset:
-            ev["t"] -= offset
-        return ev
-
-    def read_index(i0: int, i1: int) -> np.ndarray:
-        ev = reader.read_index(i0, i1)
-        if offset:
-            ev["t"] -= offset
-        return ev
-
+    source, reader, offset, shift_source, warnings = _open_events(ev_path, time_origin, cache_dir, height, width)
+    read, read_index = _shifted_readers(reader, offset)
     models, counts = np.unique(np.asarray(rows.cls, dtype=object).astype(str), return_counts=True) \
         if len(rows) else (np.zeros(0, str), np.zeros(0, int))
-    if class_names is None:
-        if class_map is None:
-            class_names = list(CLASS_NAMES)
-        else:
-            n = max(class_map.values()) + 1 if class_map else 1
-            class_names = [", ".join(sorted(k for k, v in class_map.items() if v == i)) or str(i) for i in range(n)]
     last_ev = reader.t_last - offset + 1 if reader.num_events else 0
     duration = max(last_ev, int(boxes["t"][-1]) + 1 if boxes.size else 0, 0)
     meta: dict[str, Any] = {"dataset": "fred", "source": source, "events_file": str(ev_path),
@@ -536,8 +553,8 @@ def open_sequence(path: Path, class_map: dict[str, int] | None = None, class_nam
     if source != "h5":
         meta["cache_file"] = str(reader.path)
     return IndexedSequence(name=path.name, height=reader.height, width=reader.width, duration_us=duration,
-                           labels=boxes, reader=read, meta=meta, class_names=list(class_names), path=path,
-                           closer=reader.close, num_events=reader.num_events, index_reader=read_index)
+                           labels=boxes, reader=read, meta=meta, class_names=_class_names(class_map, class_names),
+                           path=path, closer=reader.close, num_events=reader.num_events, index_reader=read_index)
 
 
 # -- layout checks and splits -----------------------------------------------------------------------------------

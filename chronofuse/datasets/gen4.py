@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -345,6 +346,47 @@ def _halve(ev: np.ndarray) -> np.ndarray:
     return ev
 
 
+def _events_file(path: Path) -> Path:
+    """The events file of `path` (itself, or the one sequence of a folder); `InputError` if none or several."""
+    if path.is_dir():
+        found = find_sequences(path)
+        if len(found) != 1:
+            raise InputError(f"{path}: expected one Gen4 events file (*_td.dat|*_td.h5 with *_bbox.npy), "
+                             f"found {len(found)}")
+        path = found[0]
+    if not path.is_file():
+        raise InputError(f"{path}: events file not found")
+    return path
+
+
+def _open_reader(path: Path, height: int | None, width: int | None) -> tuple[Any, str]:
+    """(reader, source) of a ``.dat`` or ``.h5`` events file."""
+    if path.suffix == ".dat":
+        return DatReader(path, height, width), "dat"
+    if path.suffix in (".h5", ".hdf5"):
+        return _H5Reader(path, height, width), "h5"
+    raise InputError(f"{path}: not a Gen4 events file (expected .dat or .h5)")
+
+
+def _apply_time_order(reader: Any, path: Path, time_order: str,
+                      cache_dir: str | Path | None) -> tuple[Any, int | None]:
+    """`time_order` applied to `reader` (module docstring): (reader, number of time regressions, None for as-is)."""
+    if time_order == "strict":
+        scan_time_regressions(reader.t_slice, reader.num_events, strict_name=str(path))
+        return reader, 0
+    if time_order == "clamp":
+        idx, val = _time_fixes(path, reader, cache_dir)
+        return (ClampedTimes(reader, idx, val) if idx.size else reader), int(idx.size)
+    return reader, None
+
+
+def _class_names(keep_classes: tuple[int, ...] | None) -> list[str]:
+    """Names of the class ids 0..max(`keep_classes`) (all 7 when None)."""
+    if keep_classes is None:
+        return list(ALL_CLASS_NAMES)
+    return [ALL_CLASS_NAMES[c] if c < len(ALL_CLASS_NAMES) else str(c) for c in range(max(keep_classes) + 1)]
+
+
 def open_sequence(path: Path, downsample: bool = False, filter_boxes: bool = False,
                   keep_classes: tuple[int, ...] | None = (0, 1, 2), height: int | None = None,
                   width: int | None = None, labels: str | Path | None = None, filters: str | None = None,
@@ -370,41 +412,17 @@ def open_sequence(path: Path, downsample: bool = False, filter_boxes: bool = Fal
         filters = DEFAULT_EVAL_FILTER
     scale = 2 if downsample else 1
     box_filter = get_filter(filters, scale)  # validates the name before any file is opened
-    if path.is_dir():
-        found = find_sequences(path)
-        if len(found) != 1:
-            raise InputError(f"{path}: expected one Gen4 events file (*_td.dat|*_td.h5 with *_bbox.npy), "
-                             f"found {len(found)}")
-        path = found[0]
-    if not path.is_file():
-        raise InputError(f"{path}: events file not found")
-    if path.suffix == ".dat":
-        reader = DatReader(path, height, width)
-        source = "dat"
-    elif path.suffix in (".h5", ".hdf5"):
-        reader = _H5Reader(path, height, width)
-        source = "h5"
-    else:
-        raise InputError(f"{path}: not a Gen4 events file (expected .dat or .h5)")
+    path = _events_file(path)
+    reader, source = _open_reader(path, height, width)
     try:
         stem = _stem(path)
         boxes = load_boxes_npy(Path(labels) if labels else path.with_name(f"{stem}_bbox.npy"))
         if keep_classes is not None:
             boxes = boxes[np.isin(boxes["class_id"], np.asarray(keep_classes, np.int64))]
-        regressions = None
-        if time_order == "strict":
-            scan_time_regressions(reader.t_slice, reader.num_events, strict_name=str(path))
-            regressions = 0
-        elif time_order == "clamp":
-            idx, val = _time_fixes(path, reader, cache_dir)
-            regressions = int(idx.size)
-            if idx.size:
-                reader = ClampedTimes(reader, idx, val)
+        reader, regressions = _apply_time_order(reader, path, time_order, cache_dir)
     except BaseException:
         reader.close()
         raise
-    names = ALL_CLASS_NAMES if keep_classes is None else [ALL_CLASS_NAMES[c] if c < len(ALL_CLASS_NAMES)
-                                                          else str(c) for c in range(max(keep_classes) + 1)]
     h, w = reader.height, reader.width
     if downsample:
         boxes = boxes.copy()
@@ -425,7 +443,7 @@ def open_sequence(path: Path, downsample: bool = False, filter_boxes: bool = Fal
             "sensor_height": reader.height, "sensor_width": reader.width, "num_events": reader.num_events,
             "time_order": time_order, "time_regressions": regressions}
     return IndexedSequence(name=stem, height=h, width=w, duration_us=duration, labels=boxes, reader=read,
-                           meta=meta, class_names=list(names), path=path, closer=reader.close,
+                           meta=meta, class_names=_class_names(keep_classes), path=path, closer=reader.close,
                            num_events=reader.num_events, index_reader=read_index)
 
 

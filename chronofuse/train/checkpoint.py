@@ -7,13 +7,13 @@ Contents (a dict)::
     step          optimizer steps done
     train_config  TrainConfig.to_dict()
     model         model state_dict (unwrapped from DDP); model_info {size, variant, num_classes, config}
-                  (config: `ModelConfig.to_dict()`, partition_split_32 included; older files lack it → 2)
+                  (config: `ModelConfig.to_dict()`, partition_split_32 included; a file without it loads with 2)
     optimizer     AdamW state_dict;  scheduler  OneCycleLR state_dict
     world_size    processes of the run
     ranks         per rank: {"rng": python/numpy/torch(/cuda) RNG states, "sampler": MixedBatcher.state_dict(),
                   "stream_state": the detached recurrent DetectorState carried into the next batch (CPU)}
-    best_val      best validation loss so far (future targets) or None
-    versions      torch / chronofuse versions
+    best_val      best value so far of the selection metric (`TrainConfig.select`: val_loss or val_sAP), or None
+    versions      {"torch": torch.__version__}
 """
 
 from __future__ import annotations
