@@ -51,16 +51,8 @@ def _only(fmt: str, allowed: tuple[str, ...], flag: str) -> None:
         raise InputError(f"{flag} applies to --format {'/'.join(allowed)} only")
 
 
-def run(args: argparse.Namespace) -> int:
-    from chronofuse.datasets.check import check_dataset, format_report
-    from chronofuse.fileio import atomic_write_json
-
-    if getattr(args, "datasets_command", None) != "check":
-        raise InputError("missing action (try: chronofuse datasets check PATH --format fred)")
-    if args.json not in (True, False):
-        raise InputError(f"--json FILE was renamed: use --out {args.json} (--json now prints JSON)")
-    if args.max_sequences is not None and args.max_sequences < 1:
-        raise InputError(f"--max-sequences must be >= 1, got {args.max_sequences}")
+def _loader_options(args: argparse.Namespace) -> tuple[str, dict]:
+    """The path to check and the loader options of the flags (each refused outside the formats it applies to)."""
     fmt = args.format
     opts: dict = {}
     path = args.path
@@ -88,7 +80,21 @@ def run(args: argparse.Namespace) -> int:
     if args.cache_dir is not None:
         _only(fmt, ("fred", "gen4"), "--cache-dir")
         opts["cache_dir"] = args.cache_dir
-    report = check_dataset(path, fmt, keep_going=args.keep_going, max_sequences=args.max_sequences, **opts)
+    return path, opts
+
+
+def run(args: argparse.Namespace) -> int:
+    from chronofuse.datasets.check import check_dataset, format_report
+    from chronofuse.fileio import atomic_write_json
+
+    if getattr(args, "datasets_command", None) != "check":
+        raise InputError("missing action (try: chronofuse datasets check PATH --format fred)")
+    if args.json not in (True, False):
+        raise InputError(f"--json FILE was renamed: use --out {args.json} (--json now prints JSON)")
+    if args.max_sequences is not None and args.max_sequences < 1:
+        raise InputError(f"--max-sequences must be >= 1, got {args.max_sequences}")
+    path, opts = _loader_options(args)
+    report = check_dataset(path, args.format, keep_going=args.keep_going, max_sequences=args.max_sequences, **opts)
     rep = report.as_dict()
     print(json.dumps(rep, indent=2) if args.json else format_report(rep))
     if args.out:

@@ -397,7 +397,7 @@ def open_sequence(path: Path, downsample: bool = False, filter_boxes: bool = Fal
         downsample: halve the resolution (events x//2, y//2; boxes /2; height, width halved).
         filters: evaluation filter preset applied to the labels (``"rvt-gen4"``, ``"psee-toolbox"``, ``"none"``;
             `chronofuse.datasets.filters`), sizes scaled to the sequence's resolution. Default: none.
-        filter_boxes: shorthand for ``filters="rvt-gen4"`` (the older name of the same filter).
+        filter_boxes: shorthand for ``filters="rvt-gen4"``.
         keep_classes: label ids kept (default the official 3); None keeps all 7.
         height, width: sensor size when the file does not state it (default 720, 1280).
         labels: boxes file (default ``<seq>_bbox.npy`` beside the events).

@@ -141,6 +141,23 @@ def _repr_file(rdir: Path, downsampled: bool | None) -> Path:
     return files.get("event_representations_ds2_nearest.h5", files.get("event_representations.h5"))
 
 
+def _load_labels(lab_path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``labels_v2/labels.npz``: (`BBOX_DTYPE` labels, objframe_idx_2_label_idx int64)."""
+    if not lab_path.is_file():
+        raise InputError(f"{lab_path}: not found")
+    try:
+        with np.load(lab_path, allow_pickle=False) as z:
+            missing = [k for k in ("labels", "objframe_idx_2_label_idx") if k not in z.files]
+            if missing:
+                raise InputError(f"{lab_path}: missing array {missing[0]!r} (has {z.files})")
+            raw_labels, f2l = z["labels"], z["objframe_idx_2_label_idx"].astype(np.int64)
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(f"{lab_path}: cannot read ({type(exc).__name__}: {exc})") from None
+    return to_bbox_dtype(raw_labels, what=str(lab_path)), f2l
+
+
 def open_sequence(path: Path, representation: str | None = None, class_names: list[str] | None = None,
                   downsampled: bool | None = None, filters: str | None = None) -> RVTSequence:
     """Open an RVT-preprocessed sequence folder (see module docstring).
@@ -161,19 +178,7 @@ def open_sequence(path: Path, representation: str | None = None, class_names: li
     repr_t = _load_npy(rdir / "timestamps_us.npy").astype(np.int64)
     f2r = _load_npy(rdir / "objframe_idx_2_repr_idx.npy").astype(np.int64)
     lab_path = path / "labels_v2" / "labels.npz"
-    if not lab_path.is_file():
-        raise InputError(f"{lab_path}: not found")
-    try:
-        with np.load(lab_path, allow_pickle=False) as z:
-            missing = [k for k in ("labels", "objframe_idx_2_label_idx") if k not in z.files]
-            if missing:
-                raise InputError(f"{lab_path}: missing array {missing[0]!r} (has {z.files})")
-            raw_labels, f2l = z["labels"], z["objframe_idx_2_label_idx"].astype(np.int64)
-    except InputError:
-        raise
-    except Exception as exc:
-        raise InputError(f"{lab_path}: cannot read ({type(exc).__name__}: {exc})") from None
-    labels = to_bbox_dtype(raw_labels, what=str(lab_path))
+    labels, f2l = _load_labels(lab_path)
     frame_t = _load_npy(path / "labels_v2" / "timestamps_us.npy").astype(np.int64)
     if not (f2r.size == f2l.size == frame_t.size):
         raise InputError(f"{path}: label frame arrays disagree in length (objframe_idx_2_repr_idx {f2r.size}, "

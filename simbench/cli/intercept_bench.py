@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--video-episode must be >= 0, got {args.video_episode}")
     if any(not np.isfinite(k) or k <= 0 for k in args.speeds):
         raise InputError("--speeds must be positive")
-    delta_us = ms_arg(args.horizon_ms, "--horizon-ms")
+    horizon_us = ms_arg(args.horizon_ms, "--horizon-ms")
     width, height = parse_resolution(args.resolution)
     if not (np.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"--duration must be > 0 s, got {args.duration}")
@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     from simbench.envs.intercept import InterceptEnv
     from simbench.envs.video import write_video
 
-    settings = BenchSettings(delta_us=delta_us, width=width, height=height, duration_s=float(args.duration),
+    settings = BenchSettings(horizon_us=horizon_us, width=width, height=height, duration_s=float(args.duration),
                              scene=str(args.scene), seed=int(args.seed), device=device,
                              hfov_deg=None if args.hfov is None else float(args.hfov))
     t_all = time.perf_counter()
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
                     "scenario": env.scenario.to_dict() if env.scenario is not None else None}
     config = {"episodes": args.episodes, "speeds": list(args.speeds), "agents": [a for a, _ in agents],
               "checkpoints": {a: str(c) for a, c in agents if c is not None}, "scene": str(args.scene),
-              "seed": args.seed, "horizon_us": delta_us, "time_limit_s": args.duration,
+              "seed": args.seed, "horizon_us": horizon_us, "time_limit_s": args.duration,
               "width": width, "height": height, "hfov_deg": args.hfov, "pn_navigation_constant": PNAgent().N,
               "env_defaults": env_defaults,
               "statistics": "Wilson 95 % score intervals; paired differences: 95 % paired-bootstrap percentile "

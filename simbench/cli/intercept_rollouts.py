@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     width, height = parse_resolution(args.resolution)
     cfg = RolloutConfig(episodes=int(args.episodes), speeds=tuple(float(k) for k in args.speeds), width=width,
                         height=height, duration_s=float(args.duration), seed=int(args.seed),
-                        delta_us=ms_arg(args.horizon_ms, "--horizon-ms"), noise=float(args.noise),
+                        horizon_us=ms_arg(args.horizon_ms, "--horizon-ms"), noise=float(args.noise),
                         noise_tau_s=float(args.noise_tau), splits=tuple(float(s) for s in args.splits),
                         dvs=str(args.dvs), scene=str(args.scene))
     t0 = time.perf_counter()

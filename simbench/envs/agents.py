@@ -37,8 +37,6 @@ from simbench.envs.ego import EgoKalman, box_to_world
 from simbench.envs.intercept import GroundTruthDetector
 from simbench.envs.intercept_world import rot_from_wxyz
 
-DELTA_US = DEFAULT_PERIOD_US
-
 
 def boxes_to_action(boxes: np.ndarray, max_boxes: int) -> dict:
     """`StreamingDetection-v0` action dict from `BBOX_DTYPE` boxes (highest scores first, at most K)."""
@@ -145,7 +143,7 @@ class ModelDetector:
     The model runs on the env's (20, H, W) histograms one step at a time, keeping its recurrent state.
     """
 
-    def __init__(self, checkpoint: str | Path, latency_us: int = DELTA_US, horizon_us: int | None = None,
+    def __init__(self, checkpoint: str | Path, latency_us: int = DEFAULT_PERIOD_US, horizon_us: int | None = None,
                  conf_threshold: float = 0.1, nms_threshold: float = 0.45, device: str = "cpu",
                  resolution: tuple[int, int] | None = None):
         import torch
@@ -157,7 +155,7 @@ class ModelDetector:
         self.variant = variant
         self.latency_us = int(latency_us)
         self.horizon_us = int(horizon_us if horizon_us is not None else
-                              (DELTA_US if variant.startswith("chronofuse") else 0))
+                              (DEFAULT_PERIOD_US if variant.startswith("chronofuse") else 0))
         if self.horizon_us > self.latency_us:
             raise InputError("ModelDetector: horizon_us > latency_us would describe the future at availability")
         self.conf, self.nms = float(conf_threshold), float(nms_threshold)
@@ -213,7 +211,7 @@ class KalmanDetector:
     The wrapped detector's latency is kept; its boxes describe t_k + its horizon + `horizon_us`.
     """
 
-    def __init__(self, inner, horizon_us: int = DELTA_US, config=None):
+    def __init__(self, inner, horizon_us: int = DEFAULT_PERIOD_US, config=None):
         from chronofuse.baselines import KalmanExtrapolator
 
         self.inner = inner

@@ -1,7 +1,7 @@
 """The interception benchmark behind ``simbench intercept-bench``: proportional-navigation pursuers
 (`simbench.envs.agents.PNAgent`, N = 3) fed by different detectors on `Intercept-v0`, summarised per agent and speed.
 
-    settings = BenchSettings(delta_us=33333, width=384, height=288, duration_s=8.0)
+    settings = BenchSettings(horizon_us=33333, width=384, height=288, duration_s=8.0)
     result = run_bench(agents=[("gt", None), ("rvt", Path("rvt.pt"))], speeds=[1, 4], episodes=50,
                        settings=settings, workers=2)
     format_table(result["rows"]); plot(result["rows"], "intercept.png")
@@ -31,6 +31,7 @@ import numpy as np
 
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_write_bytes
+from chronofuse.units import DEFAULT_PERIOD_US
 
 AGENTS = ("gt", "gt-delayed", "gt-delayed-kalman", "gt-delayed-ego-kalman", "rvt", "rvt-kalman", "rvt-ego-kalman",
           "chronofuse", "chronofuse-mix")
@@ -56,7 +57,7 @@ class BenchSettings:
     seed of episode 0, torch device of learned agents, and `hfov_deg` (deg) replacing the scene's lens (None: the
     scene's; for lens sweeps)."""
 
-    delta_us: int = 33333
+    horizon_us: int = DEFAULT_PERIOD_US
     width: int = 384
     height: int = 288
     duration_s: float = 8.0
@@ -66,8 +67,9 @@ class BenchSettings:
     hfov_deg: float | None = None
 
 
-def make_detector(agent: str, delta_us: int, ckpt: Path | None, device: str, resolution: tuple[int, int] | None = None):
-    """The detector of `agent` (one of `AGENTS`) with latency Δ = `delta_us`; learned agents load `ckpt` and check
+def make_detector(agent: str, horizon_us: int, ckpt: Path | None, device: str,
+                  resolution: tuple[int, int] | None = None):
+    """The detector of `agent` (one of `AGENTS`) with latency Δ = `horizon_us`; learned agents load `ckpt` and check
     it against the camera `resolution` (W, H)."""
     from simbench.envs.agents import GroundTruthDetector, KalmanDetector, ModelDetector
 
@@ -76,12 +78,12 @@ def make_detector(agent: str, delta_us: int, ckpt: Path | None, device: str, res
     if agent == "gt":
         return GroundTruthDetector(0, 0)
     if agent in ("gt-delayed", "gt-delayed-ego-kalman"):
-        return GroundTruthDetector(delta_us, 0)
+        return GroundTruthDetector(horizon_us, 0)
     if agent == "gt-delayed-kalman":
-        return KalmanDetector(GroundTruthDetector(delta_us, 0), delta_us)
-    horizon = delta_us if agent.startswith("chronofuse") else 0
-    det = ModelDetector(ckpt, latency_us=delta_us, horizon_us=horizon, device=device, resolution=resolution)
-    return KalmanDetector(det, delta_us) if agent == "rvt-kalman" else det
+        return KalmanDetector(GroundTruthDetector(horizon_us, 0), horizon_us)
+    horizon = horizon_us if agent.startswith("chronofuse") else 0
+    det = ModelDetector(ckpt, latency_us=horizon_us, horizon_us=horizon, device=device, resolution=resolution)
+    return KalmanDetector(det, horizon_us) if agent == "rvt-kalman" else det
 
 
 def make_pursuer(agent: str):
@@ -105,7 +107,7 @@ def _env(agent: str, ckpt: str | None, speed: float, s: BenchSettings, render_ev
     if key not in _ENVS:
         for old in list(_ENVS):      # one env per process at a time (GL contexts, detector state)
             _ENVS.pop(old).close()
-        det = make_detector(agent, s.delta_us, None if ckpt is None else Path(ckpt), s.device, (s.width, s.height))
+        det = make_detector(agent, s.horizon_us, None if ckpt is None else Path(ckpt), s.device, (s.width, s.height))
         scene = load_scene(s.scene)
         if s.hfov_deg is not None:
             scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, hfov_deg=float(s.hfov_deg)))
@@ -211,7 +213,7 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
     """
     for a, ck in agents:                       # load every checkpoint once here: a bad one fails before any work
         if a in LEARNED:
-            make_detector(a, settings.delta_us, ck, settings.device, (settings.width, settings.height))
+            make_detector(a, settings.horizon_us, ck, settings.device, (settings.width, settings.height))
     keys = [(a, ck, float(k)) for a, ck in agents for k in speeds]
     tasks = [(a, None if ck is None else str(ck), k, settings.seed + i, settings) for a, ck, k in keys
              for i in range(episodes)]

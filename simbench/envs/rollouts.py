@@ -37,6 +37,7 @@ import numpy as np
 from chronofuse.errors import InputError
 from chronofuse.io import EventsWriter, save_labels
 from chronofuse.fileio import atomic_write_json
+from chronofuse.units import DEFAULT_PERIOD_US
 
 #: per label time of a rollout sequence (``states.npy``); times µs, positions m, velocities m/s, quaternion wxyz
 STATE_DTYPE = np.dtype([("t", "<i8"), ("cam_position_m", "<f8", (3,)), ("cam_quat_wxyz", "<f8", (4,)),
@@ -48,7 +49,7 @@ GENERATOR_NAME = "simbench intercept-rollouts"
 @dataclass(frozen=True)
 class RolloutConfig:
     """A rollout dataset: `episodes` sequences × `speeds`; camera `width` × `height` px; episodes at most
-    `duration_s` s; `delta_us` the oracle's delay (µs); exploration `noise` (fraction of a_max) with correlation
+    `duration_s` s; `horizon_us` the oracle's delay (µs); exploration `noise` (fraction of a_max) with correlation
     time `noise_tau_s` (s); `splits` train/val/test fractions; `dvs` preset; `substeps` frames per 33 ms step."""
 
     episodes: int = 8
@@ -57,7 +58,7 @@ class RolloutConfig:
     height: int = 288
     duration_s: float = 8.0
     seed: int = 0
-    delta_us: int = 33333
+    horizon_us: int = DEFAULT_PERIOD_US
     noise: float = 0.3
     noise_tau_s: float = 0.3
     splits: tuple[float, float, float] = (0.8, 0.1, 0.1)
@@ -74,7 +75,7 @@ class RolloutConfig:
             raise InputError("--speeds must be positive")
         if len(set(self.speeds)) != len(self.speeds):
             raise InputError("--speeds: each speed once")
-        if self.width < 8 or self.height < 8 or not (self.duration_s > 0) or self.delta_us < 0:
+        if self.width < 8 or self.height < 8 or not (self.duration_s > 0) or self.horizon_us < 0:
             raise InputError("need a resolution of at least 8x8 px, --duration > 0 and --horizon-ms >= 0")
         if not (0 <= self.noise <= 1 and self.noise_tau_s > 0 and self.substeps >= 1):
             raise InputError("--noise must be in [0, 1], --noise-tau > 0 s")
@@ -127,7 +128,7 @@ def record_rollout(config: RolloutConfig, job: dict[str, Any], folder: Path) -> 
 
     c = config
     env = InterceptEnv(scene=c.scene, speed=job["speed"], width=c.width, height=c.height,
-                       detector=GroundTruthDetector(c.delta_us, 0), render_events=True, time_limit_s=c.duration_s,
+                       detector=GroundTruthDetector(c.horizon_us, 0), render_events=True, time_limit_s=c.duration_s,
                        dvs=c.dvs, substeps=c.substeps)
     writer = EventsWriter(folder / "events.h5", c.height, c.width)
     n_events = [0]
@@ -191,8 +192,8 @@ def record_rollout(config: RolloutConfig, job: dict[str, Any], folder: Path) -> 
                   "dvs": job["seeds"]["dvs"], "source": src_seeds},
         "dvs": {"preset": c.dvs, **dataclasses.asdict(DVSConfig.preset(c.dvs))},
         "counts": {"events": n_events[0], "boxes": int(lab.size), "label_times": int(st.size)},
-        "rollout": {"pursuer": "PN (N = 3) on ground truth delayed by delta_us, plus OU exploration noise",
-                    "delta_us": c.delta_us, "noise": c.noise, "noise_tau_s": c.noise_tau_s,
+        "rollout": {"pursuer": "PN (N = 3) on ground truth delayed by horizon_us, plus OU exploration noise",
+                    "horizon_us": c.horizon_us, "noise": c.noise, "noise_tau_s": c.noise_tau_s,
                     "capture": bool(info["capture"]), "crash": bool(info["crash"]),
                     "time_to_intercept_s": info["time_to_intercept_s"], "min_range_m": float(info["min_range_m"]),
                     "steps": int(st.size - 1), "states": "states.npy (simbench.envs.rollouts.STATE_DTYPE)"},
