@@ -16,6 +16,9 @@ from typing import Any
 from chronofuse.cli.options import PERIOD_MS, add_device, add_partition_split, count_or_none, resolve_device
 from chronofuse.units import ms_to_us
 
+#: defaults of the flags that apply to --ckpt only (the detector's postprocessing: `Detector.postprocess`)
+_CKPT_ONLY: dict[str, Any] = {"score": "obj-cls", "max_det": 100, "pre_nms_topk": 1000}
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     d = p.add_argument_group("data")
@@ -30,13 +33,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--save-predictions", metavar="FILE.npz", help="with --ckpt: also save the raw predictions")
     add_device(src, "torch device for --ckpt")
     src.add_argument("--conf-threshold", type=float, default=0.1, help="--ckpt score threshold (default 0.1)")
-    src.add_argument("--score", choices=["obj-cls", "cls"], default="obj-cls",
+    src.add_argument("--score", choices=["obj-cls", "cls"], default=_CKPT_ONLY["score"],
                      help="--ckpt: detection score the AP ranks by: obj-cls = sigmoid(obj)*max sigmoid(cls) "
                           "(default), cls = max sigmoid(cls), as RVT's evaluation")
-    src.add_argument("--max-det", type=count_or_none, default=100, metavar="N|none",
-                     help="--ckpt: detections kept per step after NMS (default 100; none = all, as RVT)")
-    src.add_argument("--pre-nms-topk", type=count_or_none, default=1000, metavar="N|none",
-                     help="--ckpt: candidates NMS sees per step (default 1000; none = all, as RVT)")
+    src.add_argument("--max-det", type=count_or_none, default=_CKPT_ONLY["max_det"], metavar="N|none",
+                     help=f"--ckpt: detections kept per step after NMS (default {_CKPT_ONLY['max_det']}; none = all, "
+                          "as RVT)")
+    src.add_argument("--pre-nms-topk", type=count_or_none, default=_CKPT_ONLY["pre_nms_topk"], metavar="N|none",
+                     help=f"--ckpt: candidates NMS sees per step (default {_CKPT_ONLY['pre_nms_topk']}; none = all, "
+                          "as RVT)")
     add_partition_split(src, what=" of --ckpt")
     e = p.add_argument_group("protocol")
     e.add_argument("--horizon-ms", type=str, default=PERIOD_MS, help=f"horizon Δ in ms (default {PERIOD_MS})")
@@ -87,7 +92,7 @@ def _check_args(args: argparse.Namespace) -> tuple[int, Any]:
 
     if (args.ckpt is None) == (args.predictions is None):
         raise InputError("give exactly one of --ckpt and --predictions")
-    if args.ckpt is None and (args.score != "obj-cls" or args.max_det != 100 or args.pre_nms_topk != 1000
+    if args.ckpt is None and (any(getattr(args, k) != v for k, v in _CKPT_ONLY.items())
                               or args.partition_split is not None):
         raise InputError("--score, --max-det, --pre-nms-topk and --partition-split apply to --ckpt only")
     horizon = ms_to_us(args.horizon_ms)

@@ -11,15 +11,19 @@ import argparse
 
 from chronofuse.cli.options import PERIOD_MS, add_partition_split
 from chronofuse.data.config import AugmentConfig, DataConfig
+from chronofuse.runconfig import RVT_BASE_BATCH, RVT_BASE_LR, SELECT_METRICS, TrainConfig
 from chronofuse.units import ms_to_us
+
+#: the defaults every flag shows and uses
+_T = TrainConfig()
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("data")
     g.add_argument("--data", metavar="DIR", help="dataset root (required unless --resume)")
-    g.add_argument("--format", default="simbench", help="dataset format (chronofuse.datasets; default simbench)")
-    g.add_argument("--split", default="train", help="training split folder (default train)")
-    g.add_argument("--val-split", default="val", help="validation split, or 'none' (default val)")
+    g.add_argument("--format", default=_T.format, help=f"dataset format (chronofuse.datasets; default {_T.format})")
+    g.add_argument("--split", default=_T.split, help=f"training split folder (default {_T.split})")
+    g.add_argument("--val-split", default=_T.val_split, help=f"validation split, or 'none' (default {_T.val_split})")
     g.add_argument("--speeds", nargs="+", metavar="K", help="include DIR/speed_<K>x/ (default: all speed_*x)")
     g.add_argument("--window-ms", type=str, default=PERIOD_MS, help=f"event window T_win in ms (default {PERIOD_MS})")
     g.add_argument("--stride-ms", type=str, default=PERIOD_MS, help=f"step period in ms (default {PERIOD_MS})")
@@ -28,46 +32,56 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--label-tolerance-ms", type=str, default=None,
                    help="max |t_label - t_query| in ms (default: half the label period)")
     g.add_argument("--no-augment", action="store_true", help="disable h-flip/zoom augmentation")
-    g.add_argument("--cache-mb", type=float, default=512.0, help="histogram cache bound per process (MiB)")
+    g.add_argument("--cache-mb", type=float, default=_T.data.cache_mb,
+                   help=f"histogram cache bound per process (MiB, default {_T.data.cache_mb:g})")
     m = p.add_argument_group("model")
-    m.add_argument("--variant", default="chronofuse", choices=["rvt", "ft-only", "chronofuse", "chronofuse-nores"])
-    m.add_argument("--size", default="nano", choices=["nano", "tiny", "small", "base"])
+    m.add_argument("--variant", default=_T.variant, choices=["rvt", "ft-only", "chronofuse", "chronofuse-nores"])
+    m.add_argument("--size", default=_T.size, choices=["nano", "tiny", "small", "base"])
     m.add_argument("--init", metavar="CKPT", help="initialise from a checkpoint's matching weights: an rvt run, or "
                                                   "one of RVT's own checkpoints (.ckpt; fusion layers start fresh)")
-    add_partition_split(m, default=2)
-    m.add_argument("--fusion-init", default="paper", choices=["paper", "gate"],
+    add_partition_split(m, default=_T.partition_split_32)
+    m.add_argument("--fusion-init", default=_T.fusion_init, choices=["paper", "gate"],
                    help="fusion module initialisation: paper (BN γ = β = 0) or gate (F + α·R, α = 0; default paper)")
     o = p.add_argument_group("optimisation")
-    o.add_argument("--steps", type=int, default=1000, help="optimizer steps (default 1000)")
-    o.add_argument("--batch-size", type=int, default=8, help="rows per process per step (default 8)")
-    o.add_argument("--seq-len", type=int, default=5, help="L steps per row, truncated BPTT (default 5)")
-    o.add_argument("--lr", type=float, default=None, help="peak lr (default 2e-4·sqrt(global batch / 8), RVT)")
-    o.add_argument("--weight-decay", type=float, default=0.0)
-    o.add_argument("--clip-grad", type=float, default=1.0, help="max gradient norm, 0 = off (default 1.0)")
-    o.add_argument("--stream-fraction", type=float, default=0.5, help="streaming share of the batch (default 0.5)")
-    o.add_argument("--seed", type=int, default=0)
-    o.add_argument("--fusion-lr-mult", type=float, default=1.0, help="lr multiple of the fusion module (default 1)")
-    o.add_argument("--fusion-warmup-steps", type=int, default=0,
-                   help="first N steps train only the fusion module (default 0)")
+    o.add_argument("--steps", type=int, default=_T.steps, help=f"optimizer steps (default {_T.steps})")
+    o.add_argument("--batch-size", type=int, default=_T.batch_size,
+                   help=f"rows per process per step (default {_T.batch_size})")
+    o.add_argument("--seq-len", type=int, default=_T.seq_len,
+                   help=f"L steps per row, truncated BPTT (default {_T.seq_len})")
+    o.add_argument("--lr", type=float, default=_T.lr,
+                   help=f"peak lr (default {RVT_BASE_LR:g}·sqrt(global batch / {RVT_BASE_BATCH}), RVT)")
+    o.add_argument("--weight-decay", type=float, default=_T.weight_decay)
+    o.add_argument("--clip-grad", type=float, default=_T.clip_grad,
+                   help=f"max gradient norm, 0 = off (default {_T.clip_grad})")
+    o.add_argument("--stream-fraction", type=float, default=_T.stream_fraction,
+                   help=f"streaming share of the batch (default {_T.stream_fraction})")
+    o.add_argument("--seed", type=int, default=_T.seed)
+    o.add_argument("--fusion-lr-mult", type=float, default=_T.fusion_lr_mult,
+                   help=f"lr multiple of the fusion module (default {_T.fusion_lr_mult:g})")
+    o.add_argument("--fusion-warmup-steps", type=int, default=_T.fusion_warmup_steps,
+                   help=f"first N steps train only the fusion module (default {_T.fusion_warmup_steps})")
     r = p.add_argument_group("run")
     r.add_argument("--out", required=True, metavar="DIR", help="run folder (config.json, log.csv, last.pt, best.pt)")
     r.add_argument("--resume", action="store_true", help="continue OUT/last.pt bit-exactly (its config is used)")
-    r.add_argument("--val-every", type=int, default=500, help="validate every N steps (0: only at the end)")
-    r.add_argument("--val-batches", type=int, default=None, help="limit validation to N batches")
-    r.add_argument("--val-sap-every", type=int, default=0,
-                   help="validation sAP every N steps and at the end (val_sAP columns; default 0: none)")
-    r.add_argument("--select", default="val_loss", choices=["val_loss", "val_sAP"],
-                   help="best.pt keeps the lowest val_loss or the highest val_sAP (default val_loss)")
-    r.add_argument("--ckpt-every", type=int, default=500, help="checkpoint every N steps (0: only at the end)")
-    r.add_argument("--log-every", type=int, default=10, help="CSV row every N steps")
+    r.add_argument("--val-every", type=int, default=_T.val_every,
+                   help=f"validate every N steps (0: only at the end; default {_T.val_every})")
+    r.add_argument("--val-batches", type=int, default=_T.val_batches, help="limit validation to N batches")
+    r.add_argument("--val-sap-every", type=int, default=_T.val_sap_every,
+                   help=f"validation sAP every N steps and at the end (val_sAP columns; 0: none; default "
+                        f"{_T.val_sap_every})")
+    r.add_argument("--select", default=_T.select, choices=list(SELECT_METRICS),
+                   help=f"best.pt keeps the lowest val_loss or the highest val_sAP (default {_T.select})")
+    r.add_argument("--ckpt-every", type=int, default=_T.ckpt_every,
+                   help=f"checkpoint every N steps (0: only at the end; default {_T.ckpt_every})")
+    r.add_argument("--log-every", type=int, default=_T.log_every,
+                   help=f"CSV row every N steps (default {_T.log_every})")
     r.add_argument("--stop-at", type=int, default=None, help="stop with a checkpoint at this global step")
-    r.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
-    r.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    r.add_argument("--threads", type=int, default=_T.threads, help="torch CPU threads per process")
+    r.add_argument("--device", default=_T.device, choices=["auto", "cpu", "cuda"])
     r.add_argument("--no-progress", action="store_true", help="no tqdm bar")
 
 
-def config_from_args(args: argparse.Namespace):
-    from chronofuse.runconfig import TrainConfig
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
     tol = None if args.label_tolerance_ms is None else ms_to_us(args.label_tolerance_ms)
     data = DataConfig(window_us=ms_to_us(args.window_ms), stride_us=ms_to_us(args.stride_ms),
                       horizon_us=ms_to_us(args.horizon_ms), label_tolerance_us=tol, cache_mb=args.cache_mb,
