@@ -20,14 +20,14 @@ Vocabulary (all times int64 µs):
 
 Fixed horizon Δ (the training-target rule of `chronofuse.data`, seen from the step): step t_k targets the
 ground-truth time τ nearest to t_k + Δ with ``|τ − (t_k + Δ)| ≤ tolerance`` (ties: the earlier τ). When several
-steps target the same τ, the one nearest to it wins (ties: the earlier step). ``images="targeted"`` (default)
-evaluates exactly the targeted ground-truth times, each with its step's rows as detections (a targeted step with
-no rows is an image with no detections: all its ground truth is missed). Ground-truth times no step targets (before
-t_0 + Δ, after the last step, or between steps when steps are sparser than labels) are not evaluated;
-``images="all"`` keeps them as images without detections instead (counted in ``n_images_without_prediction``).
-Steps that target nothing are not scored (their rows are counted in ``n_pred_unpaired``). Δ = 0 gives the
-zero-delay reference. `chronofuse.eval.EvalConfig` defaults to ``images="all"`` (every annotated frame is scored,
-as the official mtli/sAP code does), so missing output can never raise a score.
+steps target the same τ, the one nearest to it wins (ties: the earlier step); each targeted time is an image with
+its step's rows as detections (a targeted step with no rows is an image with no detections: all its ground truth is
+missed). ``images="all"`` (the default here and in `chronofuse.eval.EvalConfig`: every annotated frame is scored,
+as the official mtli/sAP code does, so missing output can never raise a score) also keeps the ground-truth times no
+step targets (before t_0 + Δ, after the last step, or between steps when steps are sparser than labels) as images
+without detections (counted in ``n_images_without_prediction``); ``images="targeted"`` evaluates only the targeted
+times. Steps that target nothing are not scored (their rows are counted in ``n_pred_unpaired``). Δ = 0 gives the
+zero-delay reference.
 
 Streaming (Li et al., "Towards Streaming Perception", mtli/sAP ``det/streaming_eval.py``): a single worker; the
 output of step k is available at ``start_k + runtime_k`` (see `chronofuse.eval.streaming.simulate_worker`); image τ
