@@ -34,8 +34,8 @@ def import_rvt_checkpoint(ckpt: str | Path, out: str | Path, size: str, partitio
     the model and of RVT's windows, ``model_info`` with the full `ModelConfig`, ``source`` = file name and SHA-256).
     `overrides`: further `ModelConfig` fields (see `from_rvt_state_dict`). Returns the model (eval mode)."""
     from chronofuse.checkpoint import save_checkpoint
-    from chronofuse.fileio import file_sha256
     from chronofuse.data.config import DataConfig
+    from chronofuse.fileio import file_sha256
     from chronofuse.models.rvt_import import from_rvt_state_dict, read_rvt_checkpoint
     from chronofuse.runconfig import TrainConfig
 

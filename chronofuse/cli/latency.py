@@ -32,8 +32,8 @@ def run(args: argparse.Namespace) -> int:
     from chronofuse.errors import InputError
     from chronofuse.eval.latency import format_latency, profile_latency
     from chronofuse.eval.runner import load_ground_truth
-    from chronofuse.inference import load_checkpoint
     from chronofuse.fileio import atomic_write_json
+    from chronofuse.inference import load_checkpoint
 
     if args.steps < 1 or args.warmup < 0:
         raise InputError("--steps must be >= 1 and --warmup >= 0")

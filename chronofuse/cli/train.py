@@ -115,8 +115,9 @@ def run(args: argparse.Namespace) -> int:
 
 def main() -> int:
     """`python -m chronofuse.cli.train ...` (e.g. under torchrun)."""
-    from chronofuse.cli import main as cli_main
     import sys
+
+    from chronofuse.cli import main as cli_main
     return cli_main(["train", *sys.argv[1:]])
 
 

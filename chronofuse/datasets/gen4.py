@@ -42,8 +42,8 @@ from chronofuse.datasets.base import IndexedSequence
 from chronofuse.datasets.cache import cache_file
 from chronofuse.datasets.filters import DEFAULT_EVAL_FILTER, FILTER_PRESETS, get_filter
 from chronofuse.errors import InputError
-from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE, EventsReader, WindowReads, empty_events, validate_boxes
 from chronofuse.fileio import atomic_path
+from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE, EventsReader, WindowReads, empty_events, validate_boxes
 
 #: all 7 Gen4 label ids, in order
 ALL_CLASS_NAMES = ["pedestrian", "two-wheeler", "car", "truck", "bus", "traffic sign", "traffic light"]

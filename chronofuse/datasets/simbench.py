@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from chronofuse.classes import SYNTHETIC_CLASSES
 from chronofuse.datasets.base import Sequence
 from chronofuse.errors import InputError
-from chronofuse.classes import SYNTHETIC_CLASSES
 from chronofuse.io import EventsReader, load_labels
 
 __all__ = ["CLASS_NAMES", "find_sequences", "label_grid", "open_sequence", "sequence_label_times"]

@@ -12,8 +12,15 @@ from per-image COCO matches (`coco_matches` → `resample_draws` → `replicate_
 `chronofuse.eval.bootstrap`; the category ids a pairing is scored on: `class_ids_of`.
 """
 
-from chronofuse.eval.api import (EvalConfig, apply_filters, class_ids_of, coco_datasets_of, evaluate_streaming,
-                                 format_markdown, make_pairs)
+from chronofuse.eval.api import (
+                                 EvalConfig,
+                                 apply_filters,
+                                 class_ids_of,
+                                 coco_datasets_of,
+                                 evaluate_streaming,
+                                 format_markdown,
+                                 make_pairs,
+)
 from chronofuse.eval.bootstrap import Matches, coco_matches, percentile_ci, replicate_aps, resample_draws
 from chronofuse.eval.coco import CocoResult, build_coco_datasets, coco_metrics, run_cocoeval
 from chronofuse.eval.motion import displacements, motion_group_ap, recovery_fraction, split_groups

@@ -106,7 +106,8 @@ def make_cocoeval(gt: dict, dt: dict, engine: str = "faster"):
     if engine not in ENGINES:
         raise InputError(f"unknown COCO engine {engine!r} (known: {', '.join(ENGINES)})")
     if engine == "faster":
-        from faster_coco_eval import COCO, COCOeval_faster as COCOeval
+        from faster_coco_eval import COCO
+        from faster_coco_eval import COCOeval_faster as COCOeval
 
         def _quiet(*_a, **_k):
             return None

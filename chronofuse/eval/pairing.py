@@ -43,8 +43,9 @@ import numpy as np
 
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE
-from chronofuse.timegrid import half_spacing, nearest_index
 from chronofuse.perseq import SINGLE, as_sequences, as_times
+from chronofuse.timegrid import half_spacing, nearest_index
+
 
 @dataclass
 class Pairs:
@@ -261,7 +262,7 @@ def pair_streaming(predictions: Any, labels: Any, *, runtimes: Any, label_times:
     ``info`` gets ``in_time`` (fraction of paired images whose output came from the latest step t_k ≤ τ),
     ``mean_staleness_us`` (mean τ − t_k over paired images), ``n_missed_images`` (no output yet), and worker counts.
     """
-    from chronofuse.eval.streaming import RuntimeModel, simulate_worker, sequence_rng
+    from chronofuse.eval.streaming import RuntimeModel, sequence_rng, simulate_worker
 
     preds = as_sequences(predictions, "predictions")
     labs = as_sequences(labels, "labels")

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from chronofuse.errors import InputError
-from chronofuse.io import BBOX_DTYPE
 from chronofuse.fileio import atomic_write_bytes
+from chronofuse.io import BBOX_DTYPE
 
 STEP_PREFIX = "step_times/"
 RUNTIME_PREFIX = "runtime_us/"

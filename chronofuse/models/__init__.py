@@ -17,8 +17,7 @@ from chronofuse.classes import NUM_SYNTHETIC_CLASSES
 from chronofuse.models.config import MODEL_SIZES, VARIANTS, ModelConfig, get_config
 from chronofuse.models.detector import SCORE_MODES, Detector, DetectorState
 from chronofuse.models.nms import batched_nms, box_iou_xyxy, nms
-from chronofuse.models.rvt_import import (from_rvt_state_dict, is_rvt_state_dict, read_rvt_checkpoint,
-                                          to_rvt_state_dict)
+from chronofuse.models.rvt_import import from_rvt_state_dict, is_rvt_state_dict, read_rvt_checkpoint, to_rvt_state_dict
 
 __all__ = ["MODEL_SIZES", "SCORE_MODES", "VARIANTS", "ModelConfig", "Detector", "DetectorState", "build_model",
            "count_parameters", "get_config", "nms", "batched_nms", "box_iou_xyxy",

@@ -17,9 +17,9 @@ from chronofuse.models.fusion import CrossTimeFusion
 from chronofuse.models.losses import yolox_loss
 from chronofuse.models.nms import batched_nms
 from chronofuse.models.pafpn import PAFPN
-from chronofuse.padding import pad_to_multiple
 from chronofuse.models.rvt import RVTEncoder
 from chronofuse.models.yolox_head import YOLOXHead, anchor_grid
+from chronofuse.padding import pad_to_multiple
 
 
 @dataclass

@@ -231,8 +231,8 @@ def from_rvt_state_dict(state_dict: Any, size: str, partition_split_32: int = 2,
     Raises `InputError` (one line, naming the key) for a key that is not part of RVT's detector, a detector key the
     checkpoint lacks, or a shape that does not fit `size` (saying which preset it fits, if any).
     """
-    from chronofuse.models.detector import Detector
     from chronofuse.models.config import get_config
+    from chronofuse.models.detector import Detector
 
     sd = unwrap_rvt_state_dict(state_dict)
     stem = sd.get("backbone.stages.0.downsample_cf2cl.conv.weight")

@@ -23,15 +23,22 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from chronofuse.checkpoint import read_checkpoint, save_checkpoint
 from chronofuse.data import MixedBatcher, SequenceSet, open_sequences
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_write_json
-from chronofuse.train.checkpoint import load_matching_weights, read_init_weights, rng_state, set_rng_state
-from chronofuse.checkpoint import read_checkpoint, save_checkpoint
 from chronofuse.runconfig import TrainConfig, scaled_lr
+from chronofuse.train.checkpoint import load_matching_weights, read_init_weights, rng_state, set_rng_state
 from chronofuse.train.csvlog import CSVLog
-from chronofuse.train.distributed import (DistInfo, all_sum, any_flag, barrier, gather_objects, init_distributed,
-                                          shutdown_distributed)
+from chronofuse.train.distributed import (
+    DistInfo,
+    all_sum,
+    any_flag,
+    barrier,
+    gather_objects,
+    init_distributed,
+    shutdown_distributed,
+)
 from chronofuse.train.optim import build_optimizer, build_scheduler
 from chronofuse.train.steps import batch_loss, run_steps
 from chronofuse.train.validation import validate, validation_sap
