@@ -86,80 +86,121 @@ def _cells(rows: dict, key: str, speeds: list[float], metric: str, cis: dict | N
     return " | ".join(cells) + f" | {_fmt(_avg(vals))}{_ci_txt(ci.get('avg'))} |"
 
 
-def table_md(rows: dict, speeds: list[float], meta: dict[str, Any], uncertainty: dict[str, Any] | None = None) -> str:
-    """The markdown report: main sAP table (with 95 % intervals), sAP50, class-agnostic sAP, latency loss and
-    recovery, the differences the conclusions rest on, 1× ablation."""
-    unc = uncertainty or {}
-    cis = unc.get("rows")
-    hdr = "| Method | " + " | ".join(speed_label(k) for k in speeds) + " | Avg |"
-    sep = "|---|" + "---:|" * (len(speeds) + 1)
+def _header(speeds: list[float]) -> list[str]:
+    """The header and separator rows of a per-speed table (one column per speed, then Avg)."""
+    return ["| Method | " + " | ".join(speed_label(k) for k in speeds) + " | Avg |",
+            "|---|" + "---:|" * (len(speeds) + 1)]
+
+
+def _preamble(meta: dict[str, Any], cis: dict | None, resamples: Any) -> list[str]:
+    """Title, what was run (preset, scene, size, hardware, command) and the evaluation settings."""
     subset = (f" The test set here is a subset: the first {meta['test_sequences']} sequences of the full preset's "
               "test set." if meta.get("test_subset") else "")
-    lines = [f"# Motion-speed robustness (sAP, Δ = {meta['horizon_ms']} ms)", "",
-             f"Preset `{meta['preset']}`; scene `{meta['scene']}` at {meta['resolution']}; model size "
-             f"`{meta['size']}`; hardware: {meta['hardware']}. Regenerate: `{meta['command']}`.", "",
-             f"Predictions kept at score ≥ {meta.get('score_cut', 0.1):g} after class-wise NMS at IoU "
-             f"{meta.get('nms_iou', 0.45):g} (chosen on validation when training); {meta.get('test_sequences', '?')} "
-             f"test sequences per speed (the same scenes at every speed).{subset}"
-             + (f" Brackets: 95 % interval, paired bootstrap over test sequences ({unc['resamples']} resamples)."
-                if cis else ""), "",
-             "## sAP (COCO AP@.50:.95 against ground truth at t_k + Δ, percent)", "", hdr, sep]
-    for key, name in MAIN_ROWS:
-        if key in rows:
-            lines.append(f"| {name} | " + _cells(rows, key, speeds, "sAP", cis))
+    brackets = (f" Brackets: 95 % interval, paired bootstrap over test sequences ({resamples} resamples)."
+                if cis else "")
+    return [f"# Motion-speed robustness (sAP, Δ = {meta['horizon_ms']} ms)", "",
+            f"Preset `{meta['preset']}`; scene `{meta['scene']}` at {meta['resolution']}; model size "
+            f"`{meta['size']}`; hardware: {meta['hardware']}. Regenerate: `{meta['command']}`.", "",
+            f"Predictions kept at score ≥ {meta.get('score_cut', 0.1):g} after class-wise NMS at IoU "
+            f"{meta.get('nms_iou', 0.45):g} (chosen on validation when training); {meta.get('test_sequences', '?')} "
+            f"test sequences per speed (the same scenes at every speed).{subset}{brackets}"]
+
+
+def _metric_sections(rows: dict, speeds: list[float], cis: dict | None) -> list[str]:
+    """sAP (with intervals), sAP50 and class-agnostic sAP of every main row."""
+    lines = ["", "## sAP (COCO AP@.50:.95 against ground truth at t_k + Δ, percent)", "", *_header(speeds)]
+    lines += [f"| {name} | " + _cells(rows, key, speeds, "sAP", cis) for key, name in MAIN_ROWS if key in rows]
     for metric, title in (("sAP50", "sAP50"), ("sAP_agnostic", "Class-agnostic sAP (drone and bird merged)")):
-        lines += ["", f"## {title}", "", hdr, sep]
-        for key, name in MAIN_ROWS:
-            if key in rows and metric in rows[key][str(speeds[0])]:
-                lines.append(f"| {name} | " + _cells(rows, key, speeds, metric, None))
+        lines += ["", f"## {title}", "", *_header(speeds)]
+        lines += [f"| {name} | " + _cells(rows, key, speeds, metric, None) for key, name in MAIN_ROWS
+                  if key in rows and metric in rows[key][str(speeds[0])]]
+    return lines
+
+
+def _recovery_cell(v: float | None, ci: Any) -> str:
+    return _fmt(v) + ("" if not ci else f" [{ci[0]:.2f}, {ci[1]:.2f}]")
+
+
+def _recovery_section(rows: dict, speeds: list[float], rec_ci: dict) -> list[str]:
+    """Latency loss of RVT_1x per speed and each method's recovery fraction (with intervals)."""
     loss = latency_loss(rows, speeds)
+    lines = ["", "## Latency loss and recovery", "",
+             "Latency loss = sAP(RVT_1x, Δ = 0) − sAP(RVT_1x, Δ) in points; recovery fraction = (sAP_m − "
+             "sAP_RVT@Δ) / latency loss (1 = all of the loss recovered; – where the loss is ≤ 0).", "",
+             *_header(speeds),
+             "| Latency loss (points) | " + " | ".join(_fmt(loss[str(k)]) for k in speeds)
+             + f" | {_fmt(_avg([loss[str(k)] for k in speeds]))} |"]
     rec = recovery(rows, speeds)
-    rec_ci = unc.get("recovery", {})
-    lines += ["", "## Latency loss and recovery", "",
-              "Latency loss = sAP(RVT_1x, Δ = 0) − sAP(RVT_1x, Δ) in points; recovery fraction = (sAP_m − "
-              "sAP_RVT@Δ) / latency loss (1 = all of the loss recovered; – where the loss is ≤ 0).", "", hdr, sep,
-              "| Latency loss (points) | " + " | ".join(_fmt(loss[str(k)]) for k in speeds)
-              + f" | {_fmt(_avg([loss[str(k)] for k in speeds]))} |"]
     for key, name in MAIN_ROWS:
         if key in rec:
             vals = [rec[key][str(k)] for k in speeds]
             ci = rec_ci.get(key, {})
-            lines.append(f"| recovery: {name} | " + " | ".join(
-                _fmt(v) + ("" if not ci.get(str(k)) else f" [{ci[str(k)][0]:.2f}, {ci[str(k)][1]:.2f}]")
-                for v, k in zip(vals, speeds)) + f" | {_fmt(_avg(vals))} |")
-    if any(k in rows for k, _ in NO_PAST_ROWS[1::2]):
-        lines += ["", "## Does the fusion module use the past?", "",
-                  "`@no-past`: the same model with its cached pyramid H_k replaced by the present one F_k at every "
-                  "step (the recurrent state kept). A difference whose interval contains 0 says the module ignores "
-                  "the past.", "", hdr, sep]
-        for key, name in NO_PAST_ROWS:
-            if key in rows:
-                lines.append(f"| {name} | " + _cells(rows, key, speeds, "sAP", cis))
+            lines.append(f"| recovery: {name} | " + " | ".join(_recovery_cell(v, ci.get(str(k)))
+                                                             for v, k in zip(vals, speeds))
+                         + f" | {_fmt(_avg(vals))} |")
+    return lines
+
+
+def _no_past_section(rows: dict, speeds: list[float], cis: dict | None) -> list[str]:
+    """The fusion diagnostic (`@no-past` rows), when any was scored."""
+    if not any(k in rows for k, _ in NO_PAST_ROWS[1::2]):
+        return []
+    lines = ["", "## Does the fusion module use the past?", "",
+             "`@no-past`: the same model with its cached pyramid H_k replaced by the present one F_k at every "
+             "step (the recurrent state kept). A difference whose interval contains 0 says the module ignores "
+             "the past.", "", *_header(speeds)]
+    return lines + [f"| {name} | " + _cells(rows, key, speeds, "sAP", cis) for key, name in NO_PAST_ROWS
+                    if key in rows]
+
+
+def _ratio_mix_line(rows: dict, speeds: list[float], ratio_ci: Any) -> list[str]:
+    """Avg sAP of ChronoFuse_Mix over RVT_Mix with its interval, where both rows and the interval exist."""
+    m, r = rows.get("chronofuse_mix"), rows.get("rvt_mix")
+    if not (ratio_ci and m and r):
+        return []
+    am, ar = _avg([m[str(k)]["sAP"] for k in speeds]), _avg([r[str(k)]["sAP"] for k in speeds])
+    if am is None or not ar:
+        return []
+    lo, hi = ratio_ci
+    return ["", f"Avg sAP ratio ChronoFuse_Mix / RVT_Mix: {am / ar:.2f} [{lo:.2f}, {hi:.2f}]."]
+
+
+def _differences_section(rows: dict, speeds: list[float], unc: dict[str, Any]) -> list[str]:
+    """The paired differences the conclusions rest on (mean and interval per speed and Avg), then the Mix ratio."""
     diffs = unc.get("differences")
-    if diffs:
-        lines += ["", "## Differences (sAP points, 95 % paired-bootstrap interval)", "",
-                  "A difference whose interval contains 0 is not resolved by this test set.", "", hdr, sep]
-        for name, d in diffs.items():
-            cells = []
-            for k in [str(k) for k in speeds] + ["avg"]:
-                v = d.get(k)
-                cells.append("–" if v is None else f"{v['mean']:+.2f}{_ci_txt(v['ci'])}")
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
-        if unc.get("ratio_mix"):
-            lo, hi = unc["ratio_mix"]
-            m, r = rows.get("chronofuse_mix"), rows.get("rvt_mix")
-            if m and r:
-                am, ar = _avg([m[str(k)]["sAP"] for k in speeds]), _avg([r[str(k)]["sAP"] for k in speeds])
-                if am is not None and ar:
-                    lines += ["", f"Avg sAP ratio ChronoFuse_Mix / RVT_Mix: {am / ar:.2f} [{lo:.2f}, {hi:.2f}]."]
-    if all(k in rows for k, _ in ABLATION_ROWS) and any(float(k) == 1.0 for k in speeds):
-        k1 = str(next(k for k in speeds if float(k) == 1.0))
-        lines += ["", "## Ablation at 1× (the paper's Table 4 layout)", "", "| Variant | sAP | sAP50 | sAP75 |",
-                  "|---|---:|---:|---:|"]
-        for key, name in ABLATION_ROWS:
-            r = rows[key][k1]
-            ci = (cis or {}).get(key, {}).get(k1)
-            lines.append(f"| {name} | {_fmt(r['sAP'])}{_ci_txt(ci)} | {_fmt(r['sAP50'])} | {_fmt(r['sAP75'])} |")
+    if not diffs:
+        return []
+    lines = ["", "## Differences (sAP points, 95 % paired-bootstrap interval)", "",
+             "A difference whose interval contains 0 is not resolved by this test set.", "", *_header(speeds)]
+    for name, d in diffs.items():
+        cells = ["–" if d.get(k) is None else f"{d[k]['mean']:+.2f}{_ci_txt(d[k]['ci'])}"
+                 for k in [str(k) for k in speeds] + ["avg"]]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines + _ratio_mix_line(rows, speeds, unc.get("ratio_mix"))
+
+
+def _ablation_section(rows: dict, speeds: list[float], cis: dict | None) -> list[str]:
+    """The 1× ablation in the paper's Table 4 layout, when every ablation row and the 1× speed exist."""
+    if not (all(k in rows for k, _ in ABLATION_ROWS) and any(float(k) == 1.0 for k in speeds)):
+        return []
+    k1 = str(next(k for k in speeds if float(k) == 1.0))
+    lines = ["", "## Ablation at 1× (the paper's Table 4 layout)", "", "| Variant | sAP | sAP50 | sAP75 |",
+             "|---|---:|---:|---:|"]
+    for key, name in ABLATION_ROWS:
+        r = rows[key][k1]
+        ci = (cis or {}).get(key, {}).get(k1)
+        lines.append(f"| {name} | {_fmt(r['sAP'])}{_ci_txt(ci)} | {_fmt(r['sAP50'])} | {_fmt(r['sAP75'])} |")
+    return lines
+
+
+def table_md(rows: dict, speeds: list[float], meta: dict[str, Any], uncertainty: dict[str, Any] | None = None) -> str:
+    """The markdown report: main sAP table (with 95 % intervals), sAP50, class-agnostic sAP, latency loss and
+    recovery, the fusion diagnostic, the differences the conclusions rest on, 1× ablation."""
+    unc = uncertainty or {}
+    cis = unc.get("rows")
+    lines = (_preamble(meta, cis, unc.get("resamples")) + _metric_sections(rows, speeds, cis)
+             + _recovery_section(rows, speeds, unc.get("recovery", {})) + _no_past_section(rows, speeds, cis)
+             + _differences_section(rows, speeds, unc) + _ablation_section(rows, speeds, cis))
     return "\n".join(lines) + "\n"
 
 
