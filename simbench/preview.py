@@ -1,7 +1,7 @@
 """`simbench preview`: a sequence's events as video frames (ON/OFF colours) with its boxes, via OpenCV.
 
-Frame i shows the events of ``(t_i − window, t_i]`` (t_i = start + (i+1)/fps) on a dark background — ON (p=1)
-blue, OFF (p=0) red (BGR) — and the boxes of the latest label time ≤ t_i, coloured by class.
+Frame i shows the events of ``(t_i − window, t_i]`` (t_i = start + (i+1)/fps) and the boxes of the latest label
+time ≤ t_i, coloured by class, in the colours of `chronofuse.viz`.
 """
 
 from __future__ import annotations
@@ -14,36 +14,7 @@ import numpy as np
 
 from chronofuse.datasets import load_sequence
 from chronofuse.errors import InputError
-
-#: BGR colours
-ON_BGR = (255, 150, 30)
-OFF_BGR = (40, 40, 235)
-BACKGROUND_BGR = (20, 20, 20)
-CLASS_BGR = [(0, 220, 255), (80, 220, 80), (230, 80, 230)]
-
-
-def event_frame(events: np.ndarray, height: int, width: int) -> np.ndarray:
-    """(H, W, 3) uint8 BGR image: background, then OFF and ON pixels (the later event of a pixel wins)."""
-    img = np.empty((height, width, 3), np.uint8)
-    img[:] = BACKGROUND_BGR
-    if events.size:
-        col = np.where(events["p"][:, None] == 1, np.array(ON_BGR, np.uint8), np.array(OFF_BGR, np.uint8))
-        img[events["y"], events["x"]] = col
-    return img
-
-
-def draw_boxes(img: np.ndarray, boxes: np.ndarray, scale: float, class_names: list[str]) -> None:
-    """Draw BBOX_DTYPE boxes (px of the sensor) onto `img` scaled by `scale`."""
-    for b in boxes:
-        c = int(b["class_id"])
-        col = CLASS_BGR[c % len(CLASS_BGR)]
-        x0, y0 = int(round(b["x"] * scale)), int(round(b["y"] * scale))
-        x1, y1 = int(round((b["x"] + b["w"]) * scale)), int(round((b["y"] + b["h"]) * scale))
-        cv2.rectangle(img, (x0, y0), (x1, y1), col, 1)
-        name = class_names[c] if c < len(class_names) else str(c)
-        cv2.putText(img, f"{name} {int(b['track_id'])}", (x0, max(y0 - 3, 8)), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.35, col, 1, cv2.LINE_AA)
-
+from chronofuse.viz import draw_boxes, event_frame
 
 def render_preview(seq_path: str | Path, out: str | Path, fps: float = 30.0, window_ms: float | None = None,
                    start_s: float = 0.0, duration_s: float | None = None, scale: int = 2) -> dict[str, Any]:
@@ -76,7 +47,7 @@ def render_preview(seq_path: str | Path, out: str | Path, fps: float = 30.0, win
                     img = cv2.resize(img, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
                 j = np.searchsorted(lt, t, side="right") - 1
                 if j >= 0:
-                    draw_boxes(img, lab[lab["t"] == lt[j]], scale, seq.class_names)
+                    draw_boxes(img, lab[lab["t"] == lt[j]], scale=scale, class_names=seq.class_names)
                 cv2.putText(img, f"t={t / 1e6:.3f}s", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (200, 200, 200), 1,
                             cv2.LINE_AA)
                 vw.write(img)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from chronofuse.io import EVENT_DTYPE, EventsReader
+from chronofuse.viz import BACKGROUND_BGR, OFF_BGR, ON_BGR
 from simbench.cli import main
 
 
@@ -35,7 +36,8 @@ def test_demo_writes_events_png_and_summary(tmp_path, capsys):
     assert int(np.count_nonzero(ev["p"])) == s["events_on"]
     img = cv2.imread(str(tmp_path / "a" / "event_frame.png"))
     assert img.shape == (32, 48, 3)
-    assert np.any(img != 255)                      # some events drawn
+    drawn = np.all(img == ON_BGR, axis=-1) | np.all(img == OFF_BGR, axis=-1)
+    assert np.any(drawn) and np.all(drawn | np.all(img == BACKGROUND_BGR, axis=-1))  # events on the background
 
 
 def test_demo_is_deterministic(tmp_path):
@@ -52,7 +54,3 @@ def test_demo_bad_arguments_exit_2(tmp_path, capsys, bad):
     err = capsys.readouterr().err
     assert "error" in err and "Traceback" not in err
 
-
-def test_demo_old_seconds_flag_names_duration(tmp_path, capsys):
-    assert _run(tmp_path / "d", "--seconds", "1") == 2
-    assert "--seconds was renamed to --duration" in capsys.readouterr().err

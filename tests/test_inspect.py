@@ -9,8 +9,6 @@ import pytest
 from chronofuse.io import BBOX_DTYPE
 from simbench.cli import main
 from simbench.inspect import dataset_summary, track_speeds
-from simbench.preview import event_frame, ON_BGR, OFF_BGR
-from chronofuse.io import make_events
 from fakes import write_tiny_sequence
 
 
@@ -43,13 +41,6 @@ def test_inspect_summary(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "speed_1x/train" in out and "drone=40" in out
     assert main(["inspect", str(tmp_path / "missing")]) == 2
-
-
-def test_event_frame_colours():
-    ev = make_events([1, 2, 3], [0, 1, 1], [0, 0, 2], [1, 0, 1])
-    img = event_frame(ev, 4, 3)
-    assert tuple(img[0, 0]) == ON_BGR and tuple(img[0, 1]) == OFF_BGR and tuple(img[2, 1]) == ON_BGR
-    assert tuple(img[3, 2]) != ON_BGR and tuple(img[3, 2]) != OFF_BGR
 
 
 def test_preview_writes_video(tmp_path, capsys):

@@ -3,7 +3,8 @@
     simbench render --scene drones --speed 2 --duration 3 --seed 0 --out preview.mp4 [--resolution 640x480]
 
 Frames are rendered at `--fps` (video rate, default 30 Hz) in simulated time; boxes are the labels at each frame
-time (green = drone, orange = bird, magenta = insect). Prints the number of frames rendered and frames/s.
+time, coloured by class (`chronofuse.viz`: green = drone, orange = bird, magenta = insect). Prints the number of
+frames rendered and frames/s.
 """
 
 from __future__ import annotations
@@ -14,8 +15,6 @@ import time
 from pathlib import Path
 
 from chronofuse.errors import InputError
-
-COLORS = {0: (60, 220, 60), 1: (0, 150, 255), 2: (255, 0, 255)}  # BGR
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -34,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from chronofuse.io import atomic_path
+    from chronofuse.viz import draw_boxes
     from simbench.sequence import SequenceSource
 
     from simbench.generate.config import parse_resolution
@@ -69,11 +69,9 @@ def run(args: argparse.Namespace) -> int:
             for t in times:
                 frame = src.render(int(t), rgb=True).rgb[..., ::-1].copy()
                 if not args.no_boxes:
-                    for b in src.labels(int(t)):
-                        x0, y0 = int(np.floor(b["x"])), int(np.floor(b["y"]))
-                        x1, y1 = int(np.ceil(b["x"] + b["w"])) - 1, int(np.ceil(b["y"] + b["h"])) - 1
-                        cv2.rectangle(frame, (x0, y0), (x1, y1), COLORS.get(int(b["class_id"]), (255, 255, 255)), 1)
-                        n_boxes += 1
+                    boxes = src.labels(int(t))
+                    draw_boxes(frame, boxes)
+                    n_boxes += len(boxes)
                 writer.write(frame)
             writer.release()
         os.replace(tmp_mp4, out)

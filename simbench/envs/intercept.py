@@ -18,10 +18,10 @@ from scipy.spatial.transform import Rotation
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE
 from chronofuse.representations import COUNT_CUTOFF, HISTOGRAM_CHANNELS, stacked_histogram
+from chronofuse.viz import draw_truth_and_predictions
 from simbench.envs import intercept_world as W
 from simbench.envs.intercept_scenario import InterceptScenario, install_target, sample_target
 from simbench.envs.common import STRIDE_US, T_MAX_US, dvs_config
-from simbench.envs.drawing import draw_boxes
 
 _POS_LIM = 1.0e4
 #: the default scenario of `Intercept-v0` (simbench.envs.intercept_scenario)
@@ -415,7 +415,7 @@ class InterceptEnv(gym.Env):
             return None
         pos, rot = self._poses[self._t]
         img = self._src.render(self._t, rgb=True, camera_pose=(pos, W.quat_wxyz(rot))).rgb
-        return draw_boxes(img, self.ground_truth(self._t), self._det)
+        return draw_truth_and_predictions(img, self.ground_truth(self._t), self._det, rgb=True)
 
     def close(self):
         if self._src is not None:

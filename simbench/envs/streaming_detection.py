@@ -18,8 +18,8 @@ from gymnasium import spaces
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE
 from chronofuse.representations import COUNT_CUTOFF, HISTOGRAM_CHANNELS, stacked_histogram
+from chronofuse.viz import draw_truth_and_predictions, histogram_frame
 from simbench.envs.common import STRIDE_US, T_MAX_US, dvs_config
-from simbench.envs.drawing import draw_boxes
 from simbench.envs.scoring import f1_at_iou
 
 LATENCY_MODES = ("fixed", "lognormal", "wallclock")
@@ -379,11 +379,8 @@ class StreamingDetectionEnv(gym.Env):
             return None
         img = self._data.rgb(self._t)
         if img is None:
-            h = self._hist.astype(np.float32)
-            img = np.zeros((self.height, self.width, 3), np.uint8)
-            img[..., 0] = np.clip(h[10:].sum(0) * 40, 0, 255)
-            img[..., 2] = np.clip(h[:10].sum(0) * 40, 0, 255)
-        return draw_boxes(img, self._data.labels(self._t), self._last_pred)
+            img = histogram_frame(self._hist, rgb=True)
+        return draw_truth_and_predictions(img, self._data.labels(self._t), self._last_pred, rgb=True)
 
     def _close_source(self) -> None:
         while self._sources:

@@ -1,8 +1,8 @@
 """One short mp4 of an interception episode (``simbench intercept-bench --video``), written with OpenCV (mp4v).
 
-Each frame (one env step): left, the event view of the step's window (OFF red, ON blue; `simbench.preview` colours)
-with the boxes *available* to the pursuer at t in red and the ground truth at t in green; right, a top view (world
-x, y; m) of the interceptor's (white) and the target's (orange) trajectories up to t.
+Each frame (one env step): left, the event view of the step's window with the boxes *available* to the pursuer at
+t (predictions) and the ground truth at t (`chronofuse.viz` colours); right, a top view (world x, y; m) of the
+interceptor's (white) and the target's (orange) trajectories up to t.
 """
 
 from __future__ import annotations
@@ -12,29 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from chronofuse.errors import InputError
+from chronofuse.viz import draw_truth_and_predictions, histogram_frame
 
 TOP_PX = 288
-DET_BGR, GT_BGR = (60, 60, 255), (60, 220, 60)
-
-
-def _event_image(hist: np.ndarray) -> np.ndarray:
-    from simbench.preview import BACKGROUND_BGR, OFF_BGR, ON_BGR
-
-    nb = hist.shape[0] // 2
-    off, on = hist[:nb].sum(0) > 0, hist[nb:].sum(0) > 0
-    img = np.empty(hist.shape[1:] + (3,), np.uint8)
-    img[:] = BACKGROUND_BGR
-    img[off] = OFF_BGR
-    img[on] = ON_BGR
-    return img
-
-
-def _rect(img, b, colour) -> None:
-    import cv2
-
-    x0, y0 = int(round(float(b[0]))), int(round(float(b[1])))
-    x1, y1 = int(round(float(b[0] + b[2]))), int(round(float(b[1] + b[3])))
-    cv2.rectangle(img, (x0 - 2, y0 - 2), (x1 + 1, y1 + 1), colour, 1)
 
 
 def write_video(trace: list[dict], path: Path, title: str, fps: float = 15.0) -> dict:
@@ -64,12 +44,7 @@ def write_video(trace: list[dict], path: Path, title: str, fps: float = 15.0) ->
     try:
         for i, s in enumerate(trace):
             frame = np.zeros((H, w + top_w, 3), np.uint8)
-            ev = _event_image(s["events"])
-            for b in s["gt"]:
-                _rect(ev, (b["x"] - 2, b["y"] - 2, b["w"] + 4, b["h"] + 4), GT_BGR)
-            for b in s["det"]:
-                _rect(ev, b, DET_BGR)
-            frame[:h, :w] = ev
+            frame[:h, :w] = draw_truth_and_predictions(histogram_frame(s["events"]), s["gt"], s["det"])
             top = frame[:top_w, w:]
             for j in range(1, i + 1):
                 cv2.line(top, to_px(trace[j - 1]["interceptor_m"]), to_px(trace[j]["interceptor_m"]),
