@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
 
 import pytest
 
-from chronofuse.cli.options import add_renamed, ms_arg, resolve_device
+from chronofuse.cli.options import ms_arg, resolve_device
 from chronofuse.errors import InputError
 from chronofuse.units import DEFAULT_PERIOD_US, ms_to_us
 
@@ -33,17 +32,6 @@ def test_device_names():
     assert resolve_device("auto") in ("cpu", "cuda")
     with pytest.raises(InputError, match="--device"):
         resolve_device("tpu")
-
-
-def test_renamed_flag_exits_2_with_its_successor(capsys):
-    p = argparse.ArgumentParser(prog="x")
-    p.add_argument("--duration", type=float)
-    add_renamed(p, "--seconds", "--duration S")
-    assert p.parse_args(["--duration", "2"]).duration == 2.0
-    with pytest.raises(SystemExit) as e:
-        p.parse_args(["--seconds", "2"])
-    assert e.value.code == 2 and "--seconds was renamed to --duration S" in capsys.readouterr().err
-    assert "--seconds" not in p.format_help()
 
 
 def test_units_and_period_need_no_torch():

@@ -64,14 +64,6 @@ def test_bench_bad_arguments_exit_2(argv, tmp_path):
     assert e.value.code == 2
 
 
-@pytest.mark.parametrize("old,new", [("--time-limit-s", "--duration"), ("--checkpoints", "--ckpt-dir"),
-                                     ("--width", "--resolution"), ("--rvt-checkpoint", "--rvt-ckpt")])
-def test_renamed_flags_name_their_successor(old, new, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(["intercept-bench", old, "1"])
-    assert e.value.code == 2 and f"{old} was renamed to {new}" in capsys.readouterr().err
-
-
 def test_default_out_is_not_the_committed_record():
     from simbench.cli.intercept_bench import DEFAULT_OUT
     assert DEFAULT_OUT.parts[:2] == ("results", "intercept") and DEFAULT_OUT != Path("results/intercept")

@@ -125,6 +125,3 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
                  "--data-root", str(tmp_path / "d"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "checkpoint not found" in err
-    with pytest.raises(SystemExit) as e:
-        main(["robustness", "--checkpoints", str(tmp_path)])
-    assert e.value.code == 2 and "--checkpoints was renamed to --ckpt-dir" in capsys.readouterr().err

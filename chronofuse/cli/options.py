@@ -6,37 +6,17 @@
 * JSON on stdout: ``--json``; torch device: ``--device auto|cpu|cuda[:N]`` (default auto: cuda when available);
 * RVT's attention partition: ``--partition-split 1|2|4`` (``ModelConfig.partition_split_32``); a count with an
   off value: ``N|none`` (`count_or_none`, e.g. ``--max-det none``).
-
-A renamed flag stays known to the parser (`add_renamed`) so that using it exits 2 naming its new name.
 """
 
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 from chronofuse.errors import InputError
 from chronofuse.units import DEFAULT_PERIOD_US, ms_to_us
 
 #: the default window, stride and Δ of every ``--*-ms`` flag (ms, as printed): the label period, 33.333
 PERIOD_MS = f"{DEFAULT_PERIOD_US / 1000:g}"
-
-
-class _Renamed(argparse.Action):
-    """Parser action of a retired flag: exit 2 with ``--old was renamed to --new``."""
-
-    def __init__(self, option_strings: list[str], dest: str, new: str = "", **kwargs: Any) -> None:
-        super().__init__(option_strings, dest=dest, nargs="*", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-        self.new = new
-
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
-                 option_string: str | None = None) -> None:
-        parser.error(f"{option_string} was renamed to {self.new}")
-
-
-def add_renamed(parser: argparse.ArgumentParser, old: str, new: str) -> None:
-    """Keep `old` (e.g. ``--seconds``) as a hidden flag whose use fails naming `new` (e.g. ``--duration S``)."""
-    parser.add_argument(old, action=_Renamed, new=new, dest=f"_renamed_{old.lstrip('-').replace('-', '_')}")
 
 
 def add_device(parser: argparse.ArgumentParser, what: str = "torch device") -> None:

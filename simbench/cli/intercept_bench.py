@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chronofuse.cli.options import PERIOD_MS, add_device, add_renamed, ms_arg, resolve_device
+from chronofuse.cli.options import PERIOD_MS, add_device, ms_arg, resolve_device
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_write_bytes, atomic_write_json
 from simbench.envs.bench import AGENTS, LEARNED, BenchSettings, format_table, plot, run_bench
@@ -62,10 +62,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=8.0, help="episode time limit in s (default 8)")
     p.add_argument("--resolution", default="384x288", help="camera WxH in px (default 384x288, the scenario's)")
     add_device(p, "torch device for learned agents")
-    for old, new in (("--checkpoints", "--ckpt-dir DIR"), ("--rvt-checkpoint", "--rvt-ckpt CKPT"),
-                     ("--chronofuse-checkpoint", "--chronofuse-ckpt CKPT"), ("--time-limit-s", "--duration S"),
-                     ("--width", "--resolution WxH"), ("--height", "--resolution WxH")):
-        add_renamed(p, old, new)
 
 
 def _find_checkpoint(args, kind: str) -> Path | None:

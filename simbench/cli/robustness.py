@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from chronofuse.cli.options import add_renamed
-
 
 #: where each preset writes by default: only a full (training) run replaces the committed record
 DEFAULT_OUT = {"full": Path("results/robustness"), "quick": Path("results/robustness/quick"),
@@ -36,7 +34,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default=None, choices=["cpu", "cuda", "auto"],
                    help="torch device for training and inference (default: the preset's; gpu: cuda)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_renamed(p, "--checkpoints", "--ckpt-dir DIR")
 
 
 def run(args: argparse.Namespace) -> int:
