@@ -421,11 +421,9 @@ def test_check_cli_stats_and_errors(tmp_path, capsys):
     assert rep["boxes_per_class"] == {"drone": 10}
     assert f"events         {rep['events']}" in out
     assert json.loads((tmp_path / "stats.json").read_text())["events"] == rep["events"]
-    # --json prints the statistics as JSON; the old `--json FILE` form exits 2 naming --out
+    # --json prints the statistics as JSON
     assert cli_main(["datasets", "check", str(root), "--format", "fred", "--cache-dir", cache, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["events"] == rep["events"]
-    assert cli_main(["datasets", "check", str(root), "--format", "fred", "--json", str(tmp_path / "x.json")]) == 2
-    assert "--out" in capsys.readouterr().err
     # a box wholly outside the frame is a hard error: exit 2, one line
     (root / "2" / "coordinates.txt").write_text("0.0: 2000, 10, 2100, 50, 1, m\n")
     assert cli_main(["datasets", "check", str(root), "--format", "fred", "--cache-dir", cache]) == 2

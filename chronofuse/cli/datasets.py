@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-going", action="store_true", help="check every sequence and summarise all problems")
     p.add_argument("--max-sequences", type=int, default=None, help="check only the first N sequences")
     p.add_argument("--cache-dir", default=None, help="where decoded FRED events and Gen4 time corrections are cached")
-    p.add_argument("--json", nargs="?", const=True, default=False, metavar="",
+    p.add_argument("--json", action="store_true",
                    help="print the statistics as JSON instead of the report (as `simbench inspect --json`)")
     p.add_argument("--out", default=None, metavar="FILE", help="also write the statistics as JSON to FILE")
 
@@ -57,8 +57,6 @@ def run(args: argparse.Namespace) -> int:
 
     if getattr(args, "datasets_command", None) != "check":
         raise InputError("missing action (try: chronofuse datasets check PATH --format fred)")
-    if args.json not in (True, False):
-        raise InputError(f"--json FILE was renamed: use --out {args.json} (--json now prints JSON)")
     if args.max_sequences is not None and args.max_sequences < 1:
         raise InputError(f"--max-sequences must be >= 1, got {args.max_sequences}")
     fmt = args.format
