@@ -3,8 +3,8 @@
 
 Input: a periodic smoothed-noise texture (Gaussian-blurred white noise, blur σ = --sigma-px px, log-luminance std
 --log-std around luminance 0.3) shifted 1 px per frame, one frame every --frame-us µs (default 1 ms), float32
-linear luminance (or uint8 with --uint8). The default texture gives roughly the event density of the v2e reference
-measurement quoted in issue 2 (562 frames/s and 0.42 Mev/s at 320×240, i.e. ≈ 750 events per frame).
+linear luminance (or uint8 with --uint8). The default texture gives roughly the event density of a v2e reference
+measurement (562 frames/s and 0.42 Mev/s at 320×240, i.e. ≈ 750 events per frame).
 
 Only `feed` is timed (frame slicing is outside the clock). Reported: frames/s and Mev/s from wall time and from
 this process's CPU time (the CPU-time figure is less disturbed by other jobs on a shared machine), and the cost
@@ -16,8 +16,8 @@ per pixel per frame (ns), which should be flat across resolutions (cost linear i
 A second table, "rendered-like frames", feeds `MovingDisc` frames (static low-contrast background, one textured
 disc of radius 30 px moving 0.4 px/ms) at 320×240 with an adaptive-looking frame step: --rendered-frame-us
 (default 7500 µs) times a factor drawn uniformly in [1 − --rendered-jitter, 1 + --rendered-jitter] per frame
-(seeded), as `simbench generate` does with its adaptive step. This is the case where the photoreceptor low-pass
-used to cost a least-squares polynomial fit per frame (several ms); report it with CPU time.
+(seeded), as `simbench generate` does with its adaptive step: the photoreceptor low-pass with irregular frame
+steps; report it with CPU time.
 
 ``--compare [--baseline-ref REF]``: frames/s (process CPU time) of both presets over pans of different event
 densities (≈ 0.002 to ≈ 0.05 events per pixel per frame) with the irregular frame steps `simbench generate` feeds

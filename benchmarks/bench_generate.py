@@ -9,10 +9,10 @@ A tiny warm-up sequence runs first (numba JIT of the DVS kernels, paid once per 
 reported as ``warmup_s_once_per_process``). Stages: ``setup`` builds the scene and the GL context (once per
 sequence), ``sampling`` computes the adaptive render times, ``render`` draws frames (MuJoCo EGL, CPU llvmpipe
 here), ``events`` is the DVS simulator, ``labels`` the box computation, ``io`` the HDF5/npy writing.
-Goal (issue 4): events + labels + I/O add ≤ 30 % to rendering alone
-(render + sampling). One sequence per speed runs serially in this process; on a shared machine the numbers are
-noisy — the stage *shares* are measured within the same run, so they are more robust than the absolute rates, and
-``sim_s_per_cpu_s`` (process CPU time, all threads incl. llvmpipe's) is less sensitive to other load than wall time.
+Target: events + labels + I/O add ≤ 30 % to rendering alone (render + sampling). One sequence per speed runs
+serially in this process; on a shared machine the numbers are noisy — the stage *shares* are measured within the
+same run, so they are more robust than the absolute rates, and ``sim_s_per_cpu_s`` (process CPU time, all
+threads incl. llvmpipe's) is less sensitive to other load than wall time.
 
 ``--baseline-ref REF`` (a git revision, e.g. ``main``; exported to a temporary folder with ``git archive``) measures
 the same sequences side by side in one run: every (speed, code) pair in its own subprocess (``PYTHONPATH`` = this

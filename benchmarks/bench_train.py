@@ -1,4 +1,4 @@
-"""Training throughput of the ChronoFuse pipeline on CPU (issue 5, item 5: training part).
+"""Training throughput of the ChronoFuse pipeline on CPU (not a test; numbers depend on the machine).
 
 Measures full training iterations — mixed batch (histograms, augmentation, padding) → L recurrent steps → YOLOX
 loss → backward → clipped AdamW step — on a synthetic 320×240 toy dataset (chronofuse.data.synthetic), with a fixed

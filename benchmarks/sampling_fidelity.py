@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""What the adaptive-sampling bound λ costs and buys (issue 15 item 2; not a test, writes results/sampling/).
+"""What the adaptive-sampling bound λ costs and buys (not a test; writes results/sampling/).
 
 For every (seed, speed) of a scene, one `SequenceSource` renders the union of the adaptive render times of every λ
 (each frame once) and feeds each λ's own times into its own `EventSimulator`s. The reference is λ = 0.25 px.

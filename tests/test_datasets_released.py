@@ -1,4 +1,4 @@
-"""The real datasets as released (issue 13): each test writes the layout its source publishes (tests/released_layouts.py
+"""The real datasets as released: each test writes the layout its source publishes (tests/released_layouts.py
 names the sources) and holds the loader to it.
 
 1 RVT's ds2 Gen4 files + label scaling · 2 Gen4 time clamp · 3 filter presets · 4 FRED's Prophesee HDF5 (ECF) ·

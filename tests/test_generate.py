@@ -318,7 +318,7 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_pool_workers_exit_when_parent_is_sigkilled(tmp_path):
     """kill -9 of a `--workers 2` run: both pool workers and the resource tracker are gone within a few seconds
-    (they used to idle on with parent pid 1, sharing the output folder with a resumed run)."""
+    (none idles on with parent pid 1, sharing the output folder with a resumed run)."""
     out = tmp_path / "ds"
     cfg = dict(speeds=[1, 2], sequences=3, duration_s=2.0)
     # SIGINT → KeyboardInterrupt even when the test runner was started with SIGINT ignored (a background job)
