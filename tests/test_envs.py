@@ -14,6 +14,7 @@ from gymnasium.utils.env_checker import check_env
 
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE, make_events, save_labels, write_events
+from chronofuse.viz import ON_BGR
 from simbench.envs.agents import boxes_to_action
 from simbench.envs.scoring import f1_at_iou
 from simbench.envs.streaming_detection import StreamingDetectionEnv
@@ -139,6 +140,11 @@ def test_dataset_sequence(tmp_path):
     assert np.all(rewards == 1.0) and info["episode"]["sAP50"] == pytest.approx(100.0)
     with pytest.raises(InputError):
         StreamingDetectionEnv(width=32, height=32).reset(options={"dataset": seq})
+    env.close()
+    env = StreamingDetectionEnv(render_mode="rgb_array", **TINY)   # a dataset has no RGB: the event view
+    env.reset(seed=0, options={"dataset": tmp_path / "ds", "sequence": "speed_1x/test/seq_0000"})
+    img = env.render()
+    assert img.shape == (48, 64, 3) and np.any(np.all(img == ON_BGR[::-1], axis=-1))
     env.close()
 
 
