@@ -220,12 +220,8 @@ def profile(args) -> None:
     print(f"# load after: {os.getloadavg()[0]:.2f}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    import sys
-    if argv is None and len(sys.argv) == 3 and sys.argv[1] == "--worker":
-        import json
-        print(json.dumps(_worker_events(json.loads(sys.argv[2]))))
-        return 0
+def _parser() -> argparse.ArgumentParser:
+    """The benchmark's flags (see the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=3000, help="timed frames at 320x240 (default 3000)")
     ap.add_argument("--frames-hd", type=int, default=300, help="timed frames at 1280x720 (default 300)")
@@ -248,26 +244,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", action="store_true", help="where a feed's time goes per density (see above)")
     ap.add_argument("--jitter", type=float, default=0.5, help="relative frame-step jitter for --compare")
     ap.add_argument("--reps", type=int, default=3, help="repetitions per case for --compare (median)")
-    args = ap.parse_args(argv)
-    if args.profile:
-        profile(args)
-        return 0
-    if args.compare:
-        args.baseline_root = None
-        if args.baseline_ref:
-            from baseline import exported_ref
-            with exported_ref(args.baseline_ref) as (root, commit):
-                print(f"# baseline {args.baseline_ref} = {commit[:12]}")
-                args.baseline_root = str(root)
-                compare(args)
-        else:
-            compare(args)
-        return 0
-    if args.frames < 1 or args.frames_hd < 1 or args.frame_us < 1:
-        ap.error("--frames, --frames-hd and --frame-us must be >= 1")
-    if args.rendered_frames < 0 or args.rendered_frame_us < 2 or not 0.0 <= args.rendered_jitter < 1.0:
-        ap.error("--rendered-frames must be >= 0, --rendered-frame-us >= 2, --rendered-jitter in [0, 1)")
+    return ap
 
+
+def pan_and_rendered_tables(args) -> None:
+    """The default run: the textured-pan table at 320x240 and 1280x720, then the rendered-like frames."""
     load = os.getloadavg()
     print(f"# bench_events: textured pan 1 px/frame, frame interval {args.frame_us} µs, "
           f"{'uint8' if args.uint8 else 'float32'} input, texture sigma {args.sigma_px} px, log-std {args.log_std}")
@@ -294,6 +275,35 @@ def main(argv: list[str] | None = None) -> int:
                   f"| {r['ev_per_frame']:.0f} | {r['ms_cpu']:.3f} | {r['ms_wall']:.3f} |", flush=True)
     load = os.getloadavg()
     print(f"# load average after run {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    import sys
+    if argv is None and len(sys.argv) == 3 and sys.argv[1] == "--worker":
+        import json
+        print(json.dumps(_worker_events(json.loads(sys.argv[2]))))
+        return 0
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.profile:
+        profile(args)
+        return 0
+    if args.compare:
+        args.baseline_root = None
+        if args.baseline_ref:
+            from baseline import exported_ref
+            with exported_ref(args.baseline_ref) as (root, commit):
+                print(f"# baseline {args.baseline_ref} = {commit[:12]}")
+                args.baseline_root = str(root)
+                compare(args)
+        else:
+            compare(args)
+        return 0
+    if args.frames < 1 or args.frames_hd < 1 or args.frame_us < 1:
+        ap.error("--frames, --frames-hd and --frame-us must be >= 1")
+    if args.rendered_frames < 0 or args.rendered_frame_us < 2 or not 0.0 <= args.rendered_jitter < 1.0:
+        ap.error("--rendered-frames must be >= 0, --rendered-frame-us >= 2, --rendered-jitter in [0, 1)")
+    pan_and_rendered_tables(args)
     return 0
 
 
