@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 
 from simbench.generate import make_config, plan_jobs
 from simbench.generate.pipeline import real_source, write_sequence

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 
 MESA_VENDOR = "/usr/share/glvnd/egl_vendor.d/50_mesa.json"
 RESOLUTIONS = ("192x128", "320x240", "640x480", "1280x720")

@@ -29,7 +29,7 @@ import os
 import platform
 import time
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 
 import numpy as np
 

@@ -30,7 +30,7 @@ import sys
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 
 import numpy as np
 

@@ -1,7 +1,7 @@
 """MuJoCo off-screen rendering (EGL; Mesa llvmpipe on CPU machines): RGB, linear luminance, segmentation.
 
-``MUJOCO_GL`` is set to ``egl`` (unless already set) before mujoco is imported; worker processes that import this
-module get the same. Shadows, reflections and multisampling are off by default (about 10x faster on llvmpipe).
+The GL backend (``MUJOCO_GL``, default ``egl``) is set by `simbench.gl` when the package is imported.
+Shadows, reflections and multisampling are off by default (about 10x faster on llvmpipe).
 
 Luminance for the event simulator: the renderer writes sRGB-encoded 8-bit colour; we undo the sRGB transfer curve
 (IEC 61966-2-1) per channel and take Rec. 709 luminance Y = 0.2126 R + 0.7152 G + 0.0722 B, float32 in [0, 1].
@@ -11,10 +11,6 @@ Camera model: pinhole, square pixels, principal point at the image centre; pixel
 """
 
 from __future__ import annotations
-
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 from dataclasses import asdict, dataclass
 

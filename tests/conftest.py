@@ -6,15 +6,14 @@ Markers (pyproject.toml): ``slow`` — deselected by ``make test``, run by ``mak
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
+
+import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 
 TESTS = Path(__file__).resolve().parent
 if str(TESTS) not in sys.path:
     sys.path.insert(0, str(TESTS))  # subprocess workers get it through their own sys.path.insert / cwd
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 #: helper modules, not tests
 collect_ignore = ["fakes.py"]

@@ -388,3 +388,12 @@ def test_prefetched_state_and_camera_frame_keypoints_match():
         uv_cam = src.intr.project(src._keypoints_cam(ts, R[0], c[0]))[0]
         np.testing.assert_allclose(uv_cam, uv_world, atol=1e-9)
         assert list(src.sample_times(lambda_px=1.0))[-1] == 1_000_000 and src.sampling_stats["method"] == "grid"
+
+
+def test_gl_configure_keeps_the_users_backend():
+    """`simbench.gl.configure`: egl by default, a user's MUJOCO_GL kept, PyOpenGL's platform set to match."""
+    from simbench import gl
+    assert gl.configure(env := {}) == {"MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"} and env["MUJOCO_GL"] == "egl"
+    assert gl.configure({"MUJOCO_GL": "osmesa"}) == {"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
+    assert gl.configure({"MUJOCO_GL": "glfw"}) == {"MUJOCO_GL": "glfw"}
+    assert gl.configure({"MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "x"})["PYOPENGL_PLATFORM"] == "x"

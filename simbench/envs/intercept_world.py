@@ -18,10 +18,6 @@ that speed, without a detection, it keeps its attitude.
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from dataclasses import dataclass
 
 import mujoco

@@ -1,7 +1,7 @@
 """Execution backends for the job list: in-process, a spawn process pool, or Ray tasks.
 
 Every backend runs the same function, `simbench.generate.pipeline.run_job`, on the same jobs; results arrive in
-completion order (the files written do not depend on it). Process-pool workers set ``MUJOCO_GL=egl`` before
+completion order (the files written do not depend on it). Workers set the GL backend (`simbench.gl`) before
 anything imports MuJoCo; each worker keeps one renderer at a time. `gpu_ids` (from
 `simbench.generate.devices.gpu_device_ids`) spreads the workers over the NVIDIA EGL devices, one device per
 worker, round robin (pool workers in start order, Ray worker processes by pid); [] keeps the default device.
@@ -15,6 +15,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Iterator, Sequence
 
+from simbench import gl
 from simbench.generate.devices import assign_device
 from simbench.generate.pipeline import run_job
 from simbench.generate.plan import SequenceJob
@@ -61,8 +62,7 @@ def _exit_with_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> None:
 
 
 def _worker_init(parent_pid: int | None = None, counter: Any = None, gpu_ids: Sequence[int] = ()) -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    gl.configure()
     index = 0
     if counter is not None:  # this worker's start index: its device
         with counter.get_lock():
@@ -114,13 +114,12 @@ def run_ray(jobs: Sequence[SequenceJob], out_root: str, source_factory: str | No
             workers: int | None = None, gpu_ids: Sequence[int] = ()) -> Iterator[dict[str, Any]]:
     """Run jobs as Ray tasks (1 CPU each) on the cluster at `address`, or on a local instance when `address` is
     None/"" (``num_cpus=workers``). `out_root` must be visible at the same path on every node (shared storage)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     import ray
 
     started = False
     if not ray.is_initialized():
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True,
-                                  "runtime_env": {"env_vars": {"MUJOCO_GL": "egl"}}}
+                                  "runtime_env": {"env_vars": gl.configure()}}
         if address:
             ray.init(address=address, **kwargs)
         else:

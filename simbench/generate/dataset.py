@@ -35,7 +35,6 @@ LOCK_NAME = ".generate.lock"
 
 def check_scene(name: str) -> None:
     """Raise `InputError` for an unknown scene (asks `simbench.scenes.load_scene`)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from simbench.scenes import load_scene
     load_scene(name)
 

@@ -21,6 +21,8 @@ import subprocess
 import sys
 from typing import Callable, Sequence
 
+from simbench import gl
+
 #: environment variable MuJoCo reads to pick the EGL device
 EGL_DEVICE_VAR = "MUJOCO_EGL_DEVICE_ID"
 #: set to "cpu" to keep the default EGL device for every worker
@@ -73,7 +75,7 @@ def gpu_device_ids(query: Callable[[], Sequence[int | None]] | None = None,
     otherwise the CUDA ids themselves. `query` (test hook) returns the CUDA id (or None) of each EGL device;
     by default `query_egl_cuda_ids`, asked only where `nvidia_driver_present`."""
     env = os.environ if environ is None else environ
-    if env.get(RENDER_DEVICE_VAR, "").lower() == "cpu" or env.get("MUJOCO_GL", "egl") != "egl":
+    if env.get(RENDER_DEVICE_VAR, "").lower() == "cpu" or env.get("MUJOCO_GL", gl.DEFAULT_BACKEND) != "egl":
         return []
     if query is None:
         if not nvidia_driver_present():

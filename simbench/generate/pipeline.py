@@ -79,7 +79,6 @@ def is_complete(folder: Path) -> bool:
 
 def real_source(job: SequenceJob) -> Any:
     """The product source: `simbench.sequence.SequenceSource` for this job."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from simbench.sequence import SequenceSource
     c = job.config
     return SequenceSource(scene=c["scene"], seed=job.scene_seed, speed=job.speed, width=c["width"],
@@ -109,9 +108,8 @@ def dvs_config(preset: str) -> Any:
 def run_job(job: SequenceJob, out_root: str, source_factory: str | None = None) -> dict[str, Any]:
     """Generate one sequence folder under `out_root` (skip if complete). Returns a summary dict.
 
-    Safe to call from process pools and Ray tasks (sets ``MUJOCO_GL=egl`` before MuJoCo is imported).
+    Safe to call from process pools and Ray tasks (the GL backend is set on import of simbench: `simbench.gl`).
     """
-    os.environ.setdefault("MUJOCO_GL", "egl")
     final = Path(out_root) / job.rel_dir
     if is_complete(final):
         return {"rel_dir": job.rel_dir, "skipped": True, "duration_us": job.duration_us}
