@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from decimal import ROUND_HALF_UP, Decimal, InvalidOperation
 
+import numpy as np
+
 from chronofuse.errors import InputError
 
 #: 1/30 s rounded down to µs: the default window, stride and horizon of the data pipeline and the envs' step
@@ -24,3 +26,14 @@ def ms_to_us(ms: float | str) -> int:
     if not d.is_finite():
         raise InputError(f"not a finite number of milliseconds: {ms!r}")
     return int((d * 1000).quantize(Decimal(1), rounding=ROUND_HALF_UP))
+
+
+def label_grid(duration_us: int, label_hz: float) -> np.ndarray:
+    """The label times (int64 µs) of a synthetic sequence: round(i·1e6/label_hz) over [0, duration_us).
+
+    Every grid time is a ground-truth frame, with or without boxes, so empty frames count in evaluation."""
+    if not label_hz > 0:
+        raise InputError(f"label_hz must be > 0, got {label_hz}")
+    n = int(np.ceil(int(duration_us) * float(label_hz) / 1e6 - 1e-9))
+    t = np.round(np.arange(n) * 1e6 / float(label_hz)).astype(np.int64)
+    return t[t < int(duration_us)]

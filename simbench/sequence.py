@@ -35,6 +35,7 @@ from simbench.render import (CULL_MARGIN_PX, FrameRenderer, Intrinsics, RenderSe
 import mujoco
 
 from chronofuse.errors import InputError
+from chronofuse.units import label_grid
 from simbench import assets as A
 from simbench import labels as L
 from simbench.motion import (CameraRig, DroneTrajectory, FlapCycle, Trajectory, View, axis_angle_mat,
@@ -378,10 +379,8 @@ class SequenceSource:
 
     # ------------------------------------------------------------------------------------------------ labels
     def label_times(self) -> np.ndarray:
-        """Label grid (int64 µs) at `label_hz` over [0, duration_us)."""
-        n = int(np.ceil(self.duration_us * self.label_hz / 1e6 - 1e-9))
-        t = np.round(np.arange(n) * 1e6 / self.label_hz).astype(np.int64)
-        return t[t < self.duration_us]
+        """Label grid (int64 µs) at `label_hz` over [0, duration_us) (`chronofuse.units.label_grid`)."""
+        return label_grid(self.duration_us, self.label_hz)
 
     def _geom_rects(self, data) -> tuple[np.ndarray, np.ndarray]:
         """(ngeom, 4) conservative pixel rectangles (u0, v0, u1, v1) of the geoms' bounding spheres (the projection

@@ -11,6 +11,7 @@ import numpy as np
 from chronofuse.datasets.base import Sequence
 from chronofuse.errors import InputError
 from chronofuse.io import SYNTHETIC_CLASSES, EventsReader, load_labels
+from chronofuse.units import label_grid
 
 #: synthetic class map (docs/CONTRACTS.md "Labels")
 CLASS_NAMES = list(SYNTHETIC_CLASSES)
@@ -49,17 +50,6 @@ def find_sequences(root: Path, require: bool = False) -> list[Path]:
     if require and not found:
         raise InputError(f"{root}: no sequences (folders with events.h5 and labels.npy)")
     return found
-
-
-def label_grid(duration_us: int, label_hz: float) -> np.ndarray:
-    """The label time grid (int64 µs) of a simbench sequence: round(i·1e6/label_hz) over [0, duration_us).
-
-    Every grid time is a ground-truth frame, with or without boxes, so empty frames count in evaluation."""
-    if not label_hz > 0:
-        raise InputError(f"label_hz must be > 0, got {label_hz}")
-    n = int(np.ceil(int(duration_us) * float(label_hz) / 1e6 - 1e-9))
-    t = np.round(np.arange(n) * 1e6 / float(label_hz)).astype(np.int64)
-    return t[t < int(duration_us)]
 
 
 def sequence_label_times(seq: Sequence) -> np.ndarray:

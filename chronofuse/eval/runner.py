@@ -37,8 +37,8 @@ class GroundTruth:
 
 
 def label_grid(meta: dict, duration_us: int) -> np.ndarray | None:
-    """The label grid of ``meta.json``'s ``label_hz`` (`chronofuse.datasets.simbench.label_grid`), None if unknown."""
-    from chronofuse.datasets.simbench import label_grid as grid
+    """The label grid of ``meta.json``'s ``label_hz`` (`chronofuse.units.label_grid`), None if unknown."""
+    from chronofuse.units import label_grid as grid
 
     hz = meta.get("label_hz") if isinstance(meta, dict) else None
     try:
