@@ -278,34 +278,119 @@ def _count(r: tuple[int, int], rng: np.random.Generator) -> int:
     return int(rng.integers(r[0], r[1] + 1))
 
 
-def build_scenery(cfg: BackgroundConfig, light: str, rng: np.random.Generator, view_yaw_deg: float = 0.0,
-                  platform_range_m: float = 0.0) -> Scenery:
-    """Sky gradient + cloud billboards, textured ground, bushes, trees, buildings and foreground occluders.
+@dataclass
+class _SceneryParts:
+    """MJCF fragments and asset files of the scenery as they are built (`build_scenery`)."""
 
-    The camera sits near the origin looking along +x (±`view_yaw_deg` of pan); scenery is scattered over the
-    forward half-space so that it shows in view. `platform_range_m` widens the scatter for a moving platform.
-    """
-    L = LIGHT_PRESETS[light]
-    files: dict[str, bytes] = {}
-    assets = [f'<texture name="sky" type="skybox" builtin="gradient" rgb1="{_f(*L["sky_top"])}" '
-              f'rgb2="{_f(*L["sky_bottom"])}" width="256" height="1536"/>']
-    world = [f'<light name="sun" directional="true" castshadow="false" pos="0 0 50" dir="{_f(*L["dir"])}" '
-             f'diffuse="{_f(*L["diffuse"])}" ambient="{_f(*L["ambient"])}" specular="0.1 0.1 0.1"/>']
+    assets: list[str]
+    world: list[str]
+    files: dict[str, bytes]
+
+
+def _ground_and_materials(cfg: BackgroundConfig, rng: np.random.Generator, parts: _SceneryParts) -> None:
+    """Textured ground plane (unless ``ground: none``) and the bark and leaves materials."""
+    assets, files = parts.assets, parts.files
     if cfg.ground != "none":
         base = (0.28, 0.42, 0.16) if cfg.ground == "grass" else (0.45, 0.36, 0.26)
         files["ground.png"] = _noise_texture(rng, 256, base, 0.45)
         assets.append('<texture name="ground" type="2d" file="ground.png"/>')
         assets.append('<material name="ground" texture="ground" texrepeat="60 60" specular="0" shininess="0" '
                       'reflectance="0"/>')
-        world.append(f'<geom name="ground" type="plane" size="400 400 {GROUND_GRID_M:g}" material="ground" '
-                     f'group="{STATIC_GROUP}"/>')
+        parts.world.append(f'<geom name="ground" type="plane" size="400 400 {GROUND_GRID_M:g}" material="ground" '
+                           f'group="{STATIC_GROUP}"/>')
     files["bark.png"] = _noise_texture(rng, 64, (0.35, 0.25, 0.17), 0.5, 4)
     files["leaves.png"] = _noise_texture(rng, 128, (0.2, 0.4, 0.15), 0.6, 5)
     assets.append('<texture name="bark" type="2d" file="bark.png"/>')
     assets.append('<material name="bark" texture="bark" texrepeat="2 4" specular="0" reflectance="0"/>')
     assets.append('<texture name="leaves" type="2d" file="leaves.png"/>')
     assets.append('<material name="leaves" texture="leaves" texrepeat="3 3" specular="0" reflectance="0"/>')
-    counts = {}
+
+
+def _clouds(n: int, rng: np.random.Generator, cloud_rgb, spread: float, parts: _SceneryParts) -> None:
+    """`n` clouds, each a cluster of 2-4 soft, emissive ellipsoids 180-420 m away within ±1.2 `spread` rad."""
+    parts.assets.append('<material name="cloud" emission="0.75" specular="0" shininess="0" reflectance="0"/>')
+    for k in range(n):
+        r, a = rng.uniform(180, 420), rng.uniform(-spread * 1.2, spread * 1.2)
+        el = np.deg2rad(rng.uniform(4, 30))
+        x, y, z = r * np.cos(a) * np.cos(el), r * np.sin(a) * np.cos(el), r * np.sin(el)
+        sz = rng.uniform(12, 40)
+        c = np.clip(np.array(cloud_rgb) * rng.uniform(0.9, 1.05), 0, 1)
+        for j in range(int(rng.integers(2, 5))):
+            off = rng.uniform(-1, 1, 3) * np.array([0.3, 1.0, 0.2]) * sz
+            s3 = sz * rng.uniform(0.5, 1.0) * np.array([0.6, 1.0, 0.4])
+            parts.world.append(f'<geom name="cloud{k}_{j}" type="ellipsoid" size="{_f(*s3)}" '
+                               f'pos="{_f(x + off[0], y + off[1], z + off[2])}" euler="0 0 {np.rad2deg(a):.2f}" '
+                               f'material="cloud" rgba="{_rgba(c * 0.6, 1.0)}" group="{STATIC_GROUP}"/>')
+
+
+def _bushes(n: int, rng: np.random.Generator, place, parts: _SceneryParts) -> None:
+    """`n` bushes (ellipsoids 0.3-1.2 m) 7-60 m away."""
+    for k in range(n):
+        x, y = place(7, 60)
+        sz = rng.uniform(0.3, 1.2)
+        shade = rng.uniform(0.7, 1.3)
+        parts.world.append(f'<geom name="bush{k}" type="ellipsoid" size="{_f(sz, sz * rng.uniform(0.7, 1.3), sz * 0.7)}" '
+                           f'pos="{_f(x, y, sz * 0.4)}" material="leaves" rgba="{_rgba((shade, shade, shade))}" '
+                           f'group="{STATIC_GROUP}"/>')
+
+
+def _trees(n: int, rng: np.random.Generator, place, parts: _SceneryParts) -> None:
+    """`n` trees 4-12 m tall (a trunk and 1-3 crowns) 12-80 m away."""
+    for k in range(n):
+        x, y = place(12, 80)
+        h = rng.uniform(4, 12)
+        parts.world.append(f'<geom name="trunk{k}" type="cylinder" size="{_f(0.04 * h, h * 0.35)}" pos="{_f(x, y, h * 0.35)}" '
+                           f'material="bark" group="{STATIC_GROUP}"/>')
+        for j in range(int(rng.integers(1, 4))):
+            cr = h * rng.uniform(0.2, 0.32)
+            parts.world.append(f'<geom name="crown{k}_{j}" type="ellipsoid" size="{_f(cr, cr, cr * 1.2)}" '
+                               f'pos="{_f(x + rng.uniform(-.3, .3) * cr, y + rng.uniform(-.3, .3) * cr, h * (0.7 + 0.12 * j))}" '
+                               f'material="leaves" group="{STATIC_GROUP}"/>')
+
+
+def _buildings(n: int, rng: np.random.Generator, place, parts: _SceneryParts) -> None:
+    """`n` buildings (boxes 4-12 m wide, 6-25 m tall, window facades) 35-110 m away."""
+    for k in range(n):
+        x, y = place(35, 110)
+        parts.files[f"facade{k}.png"] = _window_texture(rng)
+        parts.assets.append(f'<texture name="facade{k}" type="2d" file="facade{k}.png"/>')
+        bw, bd, bh = rng.uniform(4, 12), rng.uniform(4, 12), rng.uniform(6, 25)
+        parts.assets.append(f'<material name="facade{k}" texture="facade{k}" texrepeat="{bw / 4:.2f} {bh / 4:.2f}" '
+                            f'specular="0" reflectance="0"/>')
+        parts.world.append(f'<geom name="building{k}" type="box" size="{_f(bd / 2, bw / 2, bh / 2)}" '
+                           f'pos="{_f(x, y, bh / 2)}" euler="0 0 {rng.uniform(-30, 30):.1f}" material="facade{k}" '
+                           f'group="{STATIC_GROUP}"/>')
+
+
+def _occluders(n: int, rng: np.random.Generator, parts: _SceneryParts) -> None:
+    """`n` foreground occluders 2-6 m in front of the camera: poles or leafy branches."""
+    for k in range(n):
+        x = rng.uniform(2, 6)
+        y = rng.uniform(-0.6, 0.6) * np.tan(np.deg2rad(35)) * x
+        if rng.random() < 0.5:  # pole
+            parts.world.append(f'<geom name="occluder{k}" type="cylinder" size="{_f(rng.uniform(0.05, 0.12), 3)}" '
+                               f'pos="{_f(x, y, 3)}" material="bark" group="{STATIC_GROUP}"/>')
+        else:  # leafy branch
+            sz = rng.uniform(0.3, 0.6)
+            parts.world.append(f'<geom name="occluder{k}" type="ellipsoid" size="{_f(sz * 0.5, sz, sz * 0.6)}" '
+                               f'pos="{_f(x, y, rng.uniform(1.5, 2.5))}" material="leaves" group="{STATIC_GROUP}"/>')
+
+
+def build_scenery(cfg: BackgroundConfig, light: str, rng: np.random.Generator, view_yaw_deg: float = 0.0,
+                  platform_range_m: float = 0.0) -> Scenery:
+    """Sky gradient + cloud billboards, textured ground, bushes, trees, buildings and foreground occluders.
+
+    The camera sits near the origin looking along +x (±`view_yaw_deg` of pan); scenery is scattered over the
+    forward half-space so that it shows in view. `platform_range_m` widens the scatter for a moving platform.
+    All randomness comes from `rng`, drawn in this order: textures, then per kind its count and its items.
+    """
+    L = LIGHT_PRESETS[light]
+    parts = _SceneryParts(
+        [f'<texture name="sky" type="skybox" builtin="gradient" rgb1="{_f(*L["sky_top"])}" '
+         f'rgb2="{_f(*L["sky_bottom"])}" width="256" height="1536"/>'],
+        [f'<light name="sun" directional="true" castshadow="false" pos="0 0 50" dir="{_f(*L["dir"])}" '
+         f'diffuse="{_f(*L["diffuse"])}" ambient="{_f(*L["ambient"])}" specular="0.1 0.1 0.1"/>'], {})
+    _ground_and_materials(cfg, rng, parts)
     spread = np.deg2rad(60 + view_yaw_deg)
 
     def place(rmin: float, rmax: float) -> tuple[float, float]:
@@ -313,67 +398,18 @@ def build_scenery(cfg: BackgroundConfig, light: str, rng: np.random.Generator, v
         a = rng.uniform(-spread, spread)
         return r * np.cos(a), r * np.sin(a) + rng.uniform(-platform_range_m, platform_range_m)
 
-    n = _count(cfg.clouds, rng)
-    counts["clouds"] = n
-    assets.append('<material name="cloud" emission="0.75" specular="0" shininess="0" reflectance="0"/>')
-    for k in range(n):  # a cloud = a cluster of 2-4 soft, emissive ellipsoids far away
-        r, a = rng.uniform(180, 420), rng.uniform(-spread * 1.2, spread * 1.2)
-        el = np.deg2rad(rng.uniform(4, 30))
-        x, y, z = r * np.cos(a) * np.cos(el), r * np.sin(a) * np.cos(el), r * np.sin(el)
-        sz = rng.uniform(12, 40)
-        c = np.clip(np.array(L["cloud"]) * rng.uniform(0.9, 1.05), 0, 1)
-        for j in range(int(rng.integers(2, 5))):
-            off = rng.uniform(-1, 1, 3) * np.array([0.3, 1.0, 0.2]) * sz
-            s3 = sz * rng.uniform(0.5, 1.0) * np.array([0.6, 1.0, 0.4])
-            world.append(f'<geom name="cloud{k}_{j}" type="ellipsoid" size="{_f(*s3)}" '
-                         f'pos="{_f(x + off[0], y + off[1], z + off[2])}" euler="0 0 {np.rad2deg(a):.2f}" '
-                         f'material="cloud" rgba="{_rgba(c * 0.6, 1.0)}" group="{STATIC_GROUP}"/>')
-    n = _count(cfg.vegetation, rng)
-    counts["vegetation"] = n
-    for k in range(n):
-        x, y = place(7, 60)
-        sz = rng.uniform(0.3, 1.2)
-        shade = rng.uniform(0.7, 1.3)
-        world.append(f'<geom name="bush{k}" type="ellipsoid" size="{_f(sz, sz * rng.uniform(0.7, 1.3), sz * 0.7)}" '
-                     f'pos="{_f(x, y, sz * 0.4)}" material="leaves" rgba="{_rgba((shade, shade, shade))}" '
-                     f'group="{STATIC_GROUP}"/>')
-    n = _count(cfg.trees, rng)
-    counts["trees"] = n
-    for k in range(n):
-        x, y = place(12, 80)
-        h = rng.uniform(4, 12)
-        world.append(f'<geom name="trunk{k}" type="cylinder" size="{_f(0.04 * h, h * 0.35)}" pos="{_f(x, y, h * 0.35)}" '
-                     f'material="bark" group="{STATIC_GROUP}"/>')
-        for j in range(int(rng.integers(1, 4))):
-            cr = h * rng.uniform(0.2, 0.32)
-            world.append(f'<geom name="crown{k}_{j}" type="ellipsoid" size="{_f(cr, cr, cr * 1.2)}" '
-                         f'pos="{_f(x + rng.uniform(-.3, .3) * cr, y + rng.uniform(-.3, .3) * cr, h * (0.7 + 0.12 * j))}" '
-                         f'material="leaves" group="{STATIC_GROUP}"/>')
-    n = _count(cfg.buildings, rng)
-    counts["buildings"] = n
-    for k in range(n):
-        x, y = place(35, 110)
-        files[f"facade{k}.png"] = _window_texture(rng)
-        assets.append(f'<texture name="facade{k}" type="2d" file="facade{k}.png"/>')
-        bw, bd, bh = rng.uniform(4, 12), rng.uniform(4, 12), rng.uniform(6, 25)
-        assets.append(f'<material name="facade{k}" texture="facade{k}" texrepeat="{bw / 4:.2f} {bh / 4:.2f}" '
-                      f'specular="0" reflectance="0"/>')
-        world.append(f'<geom name="building{k}" type="box" size="{_f(bd / 2, bw / 2, bh / 2)}" '
-                     f'pos="{_f(x, y, bh / 2)}" euler="0 0 {rng.uniform(-30, 30):.1f}" material="facade{k}" '
-                     f'group="{STATIC_GROUP}"/>')
-    n = _count(cfg.occluders, rng)
-    counts["occluders"] = n
-    for k in range(n):
-        x = rng.uniform(2, 6)
-        y = rng.uniform(-0.6, 0.6) * np.tan(np.deg2rad(35)) * x
-        if rng.random() < 0.5:  # pole
-            world.append(f'<geom name="occluder{k}" type="cylinder" size="{_f(rng.uniform(0.05, 0.12), 3)}" '
-                         f'pos="{_f(x, y, 3)}" material="bark" group="{STATIC_GROUP}"/>')
-        else:  # leafy branch
-            sz = rng.uniform(0.3, 0.6)
-            world.append(f'<geom name="occluder{k}" type="ellipsoid" size="{_f(sz * 0.5, sz, sz * 0.6)}" '
-                         f'pos="{_f(x, y, rng.uniform(1.5, 2.5))}" material="leaves" group="{STATIC_GROUP}"/>')
-    return Scenery("".join(assets), "".join(world), files, counts, light)
+    counts = {}
+    counts["clouds"] = n = _count(cfg.clouds, rng)
+    _clouds(n, rng, L["cloud"], spread, parts)
+    counts["vegetation"] = n = _count(cfg.vegetation, rng)
+    _bushes(n, rng, place, parts)
+    counts["trees"] = n = _count(cfg.trees, rng)
+    _trees(n, rng, place, parts)
+    counts["buildings"] = n = _count(cfg.buildings, rng)
+    _buildings(n, rng, place, parts)
+    counts["occluders"] = n = _count(cfg.occluders, rng)
+    _occluders(n, rng, parts)
+    return Scenery("".join(parts.assets), "".join(parts.world), parts.files, counts, light)
 
 
 def scene_mjcf(scenery: Scenery, objects: list[ObjectSpec], fovy_deg: float) -> str:

@@ -20,8 +20,6 @@ from mujoco.rendering.classic import gl_context as _gl_context
 
 from simbench.assets import STATIC_GROUP
 
-RESOLUTIONS = {"320x240": (320, 240), "640x480": (640, 480), "1280x720": (1280, 720)}
-
 
 def _srgb_lut() -> np.ndarray:
     c = np.arange(256, dtype=np.float64) / 255.0

@@ -204,7 +204,22 @@ def _build(cls: type, data: Any, prefix: str, where: str) -> Any:
     return cls(**kwargs)
 
 
+def _convert_range(default: tuple, val: Any, path: str, where: str) -> tuple:
+    """A [min, max] range (or one number for both) of the kind of `default`'s (int or float), 0 <= min <= max."""
+    is_int = all(isinstance(x, int) for x in default)
+    kind = int if is_int else float
+    vals = val if isinstance(val, list) else [val, val]
+    if (len(vals) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals)
+            or (is_int and not all(float(x).is_integer() for x in vals))):
+        raise _fail(where, path, val, f"a {'integer' if is_int else 'number'} or [min, max]")
+    lo, hi = kind(vals[0]), kind(vals[1])
+    if lo > hi or lo < 0:
+        raise _fail(where, path, val, "0 <= min <= max")
+    return (lo, hi)
+
+
 def _convert(default: Any, val: Any, path: str, where: str) -> Any:
+    """`val` (from YAML) checked and converted to the type of the field's `default` (`InputError` naming `path`)."""
     if dataclasses.is_dataclass(default):
         return _build(type(default), val, path + ".", where)
     if isinstance(default, tuple) and default and dataclasses.is_dataclass(default[0]):
@@ -212,16 +227,7 @@ def _convert(default: Any, val: Any, path: str, where: str) -> Any:
             raise _fail(where, path, val, "a non-empty list")
         return tuple(_build(type(default[0]), v, f"{path}[{i}].", where) for i, v in enumerate(val))
     if isinstance(default, tuple) and len(default) == 2 and all(isinstance(x, (int, float)) for x in default):
-        is_int = all(isinstance(x, int) for x in default)
-        kind = int if is_int else float
-        vals = val if isinstance(val, list) else [val, val]
-        if (len(vals) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals)
-                or (is_int and not all(float(x).is_integer() for x in vals))):
-            raise _fail(where, path, val, f"a {'integer' if is_int else 'number'} or [min, max]")
-        lo, hi = kind(vals[0]), kind(vals[1])
-        if lo > hi or lo < 0:
-            raise _fail(where, path, val, "0 <= min <= max")
-        return (lo, hi)
+        return _convert_range(default, val, path, where)
     if isinstance(default, tuple):  # tuple of strings
         if isinstance(val, str):
             val = [val]

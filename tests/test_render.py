@@ -14,6 +14,7 @@ from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE
 from simbench.render import SRGB_TO_LINEAR, Intrinsics, rgb_to_luminance
 from simbench.scenes import BackgroundConfig, CameraConfig, ObjectGroup, SceneConfig, load_scene
+from simbench.sampling import project_many
 from simbench.sequence import SequenceSource
 
 BARE = BackgroundConfig(ground="none", clouds=(0, 0), vegetation=(0, 0), trees=(0, 0))
@@ -205,7 +206,7 @@ def test_adaptive_sampling_bound(scene, speed):
                     assert np.linalg.norm(ub[ok] - ua[ok], axis=1).max() <= lam * 1.05
         # not wasteful: every step below the rate caps moves some key point by a good part of lambda
         cap = src.sampling_stats["dt_max_us"]
-        tight = [float(src._max_disp(t0, np.array([t1]), src.cfg.camera.rig != "static")[0])
+        tight = [float(src.sampler.max_disp(t0, np.array([t1]), src.cfg.camera.rig != "static")[0])
                  for t0, t1 in zip(ts[:-2], ts[1:-1]) if t1 - t0 < cap]
         assert len(tight) >= 5 and all(d >= 0.3 * lam for d in tight), (len(tight), min(tight, default=0))
         assert all(d <= lam + 1e-9 for d in tight)
@@ -304,10 +305,11 @@ def test_closed_form_keypoints_match_mujoco_kinematics():
         with SequenceSource(birds, seed=1, speed=2.0, width=64, height=48, duration_us=1_000_000) as src2:
             for s in (src, src2):
                 for t in (0, 123_457, 777_777):
-                    s._set_state(s.data, t)
-                    np.testing.assert_allclose(s._keypoints_at(np.array([t]))[0], s._keypoints(s.data), atol=1e-9)
-                    R, c = s._camera_at(np.array([t]))
-                    R2, c2 = s._cam(s.data)
+                    s.scene.set_state(s.data, t)
+                    np.testing.assert_allclose(s.sampler.keypoints_at(np.array([t]))[0], s.sampler.keypoints(s.data),
+                                               atol=1e-9)
+                    R, c = s.scene.camera_at(np.array([t]))
+                    R2, c2 = s.scene.cam(s.data)
                     np.testing.assert_allclose(R[0], R2, atol=1e-9)
                     np.testing.assert_allclose(c[0], c2, atol=1e-9)
 
@@ -376,16 +378,16 @@ def test_prefetched_state_and_camera_frame_keypoints_match():
         ts = np.array([0, 123_400, 777_700])
         src.prefetch(ts)
         for t in ts.tolist():
-            src._set_state(src.data, t)
+            src.scene.set_state(src.data, t)
             q, a = src.data.qpos.copy(), src.model.geom_rgba[:, 3].copy()
-            saved, src._prefetched = src._prefetched, {}
-            src._set_state(src.data, t)
-            src._prefetched = saved
+            saved, src.scene.prefetched = src.scene.prefetched, {}
+            src.scene.set_state(src.data, t)
+            src.scene.prefetched = saved
             np.testing.assert_allclose(q, src.data.qpos, atol=1e-12)
             np.testing.assert_allclose(a, src.model.geom_rgba[:, 3], atol=1e-7)
-        R, c = src._camera_at(ts[:1])
-        uv_world = src._project_many(*src._camera_at(ts), src._keypoints_at(ts))
-        uv_cam = src.intr.project(src._keypoints_cam(ts, R[0], c[0]))[0]
+        R, c = src.scene.camera_at(ts[:1])
+        uv_world = project_many(src.intr, *src.scene.camera_at(ts), src.sampler.keypoints_at(ts))
+        uv_cam = src.intr.project(src.sampler.keypoints_cam(ts, R[0], c[0]))[0]
         np.testing.assert_allclose(uv_cam, uv_world, atol=1e-9)
         assert list(src.sample_times(lambda_px=1.0))[-1] == 1_000_000 and src.sampling_stats["method"] == "grid"
 

@@ -18,7 +18,7 @@ world-frame constant-velocity Kalman prediction at the current time t of the pos
 detection at the time it describes: ego-motion is removed through the camera pose that comes with the detection,
 and the delay (and the time since the last detection) is bridged in the world frame, not in the image.
 
-Detectors (the `Detector` protocol of `simbench.envs.intercept`): `GroundTruthDetector` (oracles, re-exported),
+Detectors (the `Detector` protocol of `simbench.envs.intercept`): `GroundTruthDetector` (oracles),
 `ModelDetector` (an RVT / ChronoFuse checkpoint from `chronofuse train`), `KalmanDetector` (wraps another detector
 and extrapolates its boxes by Δ with `chronofuse.baselines.KalmanExtrapolator`).
 """
@@ -34,7 +34,6 @@ from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE
 from chronofuse.units import DEFAULT_PERIOD_US
 from simbench.envs.ego import EgoKalman, box_to_world
-from simbench.envs.intercept import GroundTruthDetector
 from simbench.envs.intercept_world import rot_from_wxyz
 
 DELTA_US = DEFAULT_PERIOD_US
@@ -129,6 +128,27 @@ class PNAgent:
         a = a / self.a_max
         m = float(np.linalg.norm(a))
         return (a / m if m > 1 else a).astype(np.float32)
+
+
+class GroundTruthDetector:
+    """Oracle: the geometric ground truth at t_k + `horizon_us`, available `latency_us` after t_k (score 1).
+
+    (a) GT at t: ``GroundTruthDetector(0, 0)``; (b) GT delayed by Δ: ``GroundTruthDetector(Δ, 0)``;
+    a perfect availability-time predictor: ``GroundTruthDetector(Δ, Δ)``.
+    """
+
+    def __init__(self, latency_us: int = 0, horizon_us: int = 0):
+        if int(latency_us) < 0 or int(horizon_us) < 0 or int(horizon_us) > int(latency_us):
+            raise InputError(f"oracle: need 0 <= horizon_us <= latency_us (got {horizon_us}, {latency_us})")
+        self.latency_us, self.horizon_us = int(latency_us), int(horizon_us)
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, hist, t_us, ground_truth):
+        b = ground_truth(int(t_us) + self.horizon_us).copy()
+        b["t"] = int(t_us)
+        return b
 
 
 class ModelDetector:

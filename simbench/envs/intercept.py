@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 from collections import deque
 from typing import Any, Callable, Protocol
 
@@ -15,6 +14,7 @@ from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE
 from chronofuse.representations import COUNT_CUTOFF, HISTOGRAM_CHANNELS, stacked_histogram
 from simbench.envs import intercept_world as W
+from simbench.envs.agents import GroundTruthDetector
 from simbench.envs.intercept_scenario import InterceptScenario, install_target, sample_target
 from simbench.envs.common import STRIDE_US, T_MAX_US, dvs_config
 from simbench.envs.drawing import draw_boxes
@@ -25,7 +25,7 @@ DEFAULT_SCENARIO = InterceptScenario()
 
 
 class Detector(Protocol):
-    """A pluggable detector of `InterceptEnv` (see `simbench.envs.agents` for the oracle and learned ones).
+    """A pluggable detector of `InterceptEnv` (`simbench.envs.agents` holds the oracle and learned ones).
 
     Attributes:
         latency_us: time (µs) from the observation cutoff t_k to the moment its output is available.
@@ -43,28 +43,6 @@ class Detector(Protocol):
     def reset(self) -> None: ...
 
     def __call__(self, hist: np.ndarray, t_us: int, ground_truth: Callable[[int], np.ndarray]) -> np.ndarray: ...
-
-
-class GroundTruthDetector:
-    """Oracle: the geometric ground truth at t_k + `horizon_us`, available `latency_us` after t_k (score 1).
-
-    (a) GT at t: ``GroundTruthDetector(0, 0)``; (b) GT delayed by Δ: ``GroundTruthDetector(Δ, 0)``;
-    a perfect availability-time predictor: ``GroundTruthDetector(Δ, Δ)``.
-    """
-
-    def __init__(self, latency_us: int = 0, horizon_us: int = 0):
-        if int(latency_us) < 0 or int(horizon_us) < 0 or int(horizon_us) > int(latency_us):
-            raise InputError(f"oracle: need 0 <= horizon_us <= latency_us (got {horizon_us}, {latency_us})")
-        self.latency_us, self.horizon_us = int(latency_us), int(horizon_us)
-        self.needs_events = False
-
-    def reset(self) -> None:
-        pass
-
-    def __call__(self, hist, t_us, ground_truth):
-        b = ground_truth(int(t_us) + self.horizon_us).copy()
-        b["t"] = int(t_us)
-        return b
 
 
 class InterceptEnv(gym.Env):
@@ -219,9 +197,8 @@ class InterceptEnv(gym.Env):
         if self._src is None or self._src.seed != scene_seed:  # same scene: closed-form state, exact reuse
             self.close()
             dur = self.time_limit_us + 2 * self.stride_us
-            with lazy_renderer():
-                self._src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
-                                           height=self.height, duration_us=dur)
+            self._src = SequenceSource(self.scene, seed=scene_seed, speed=self.speed, width=self.width,
+                                       height=self.height, duration_us=dur, renderer_factory=LazyFrameRenderer)
             self._collider = W.SceneryCollider(self._src.model, _static_group())
             if self.scenario is not None:
                 bpos, brot = self._src.rig.base()
@@ -420,9 +397,10 @@ class InterceptEnv(gym.Env):
         self._collider = None
 
 
-class _LazyFrameRenderer:
-    """Stands in for `simbench.render.FrameRenderer`: the real one (GL contexts, ~0.7 s each on llvmpipe) is
-    created on first use, so episodes that never render (``render_events=False``) do not pay for it."""
+class LazyFrameRenderer:
+    """The renderer factory of the env's `SequenceSource`: stands in for `simbench.render.FrameRenderer` (RGB and
+    segmentation only, so the source takes its full-render paths); the real one (GL contexts, ~0.7 s each on
+    llvmpipe) is created on first use, so episodes that never render (``render_events=False``) do not pay for it."""
 
     def __init__(self, *args, **kwargs):
         self._args, self._kwargs, self._real = args, kwargs, None
@@ -443,19 +421,6 @@ class _LazyFrameRenderer:
         if self._real is not None:
             self._real.close()
             self._real = None
-
-
-@contextlib.contextmanager
-def lazy_renderer():
-    """While active, `SequenceSource` builds a `_LazyFrameRenderer` (same behaviour, created on first use)."""
-    import simbench.sequence as S
-
-    old = S.FrameRenderer
-    S.FrameRenderer = _LazyFrameRenderer
-    try:
-        yield
-    finally:
-        S.FrameRenderer = old
 
 
 def _static_group() -> int:

@@ -167,7 +167,8 @@ def sample_target(rng: np.random.Generator, sc: InterceptScenario, cam_pos: np.n
 def install_target(src, traj: Trajectory) -> None:
     """Make `traj` the trajectory of the first object of a `simbench.sequence.SequenceSource` (rendering, labels
     and `object_states` all read the object's trajectory, evaluated at object time k t)."""
-    objs = getattr(src, "_objs", None)
+    scene = getattr(src, "scene", None)
+    objs = getattr(scene, "objects", None)
     if not objs:
         raise InputError("the scene has no object to fly as the target")
     objs[0].traj = traj

@@ -117,12 +117,85 @@ def _ou_noise(rng: np.random.Generator, n: np.ndarray, sigma: float, dt: float, 
     return a * n + sigma * np.sqrt(1 - a * a) * rng.standard_normal(3)
 
 
+def _record_state(env, t: int, action: np.ndarray, states: list, boxes: list) -> None:
+    """Append the state row (`STATE_DTYPE`) and the target's boxes seen from the interceptor's camera at `t` µs."""
+    from simbench.envs.intercept_world import quat_wxyz
+
+    pos, rot = env._poses[t]
+    tgt = env._src.object_states(t)[0]
+    states.append((t, pos, quat_wxyz(rot), env._v.copy(), action, tgt["position_m"], tgt["velocity_mps"]))
+    boxes.append(env._src.labels(t, camera_pose=(pos, quat_wxyz(rot))))
+
+
+def _run_episode(env, config: RolloutConfig, job: dict[str, Any]) -> tuple[list, list, dict, int]:
+    """One episode of the PN pursuer with OU exploration noise: (state rows, boxes, final info, duration µs)."""
+    from simbench.envs.agents import PNAgent
+
+    c = config
+    rng = np.random.default_rng([int(job["seeds"]["dvs"]), 0xE7])
+    obs, info = env.reset(seed=int(job["seeds"]["dvs"]), options={"scene_seed": int(job["seeds"]["scene"])})
+    pn = PNAgent()
+    pn.reset(info)
+    noise = np.zeros(3)
+    states: list = []
+    boxes: list = []
+    dt = env.stride_us * 1e-6
+    while True:
+        t = int(obs["t_us"][0])
+        a = np.asarray(pn.act(obs), np.float64)
+        noise = _ou_noise(rng, noise, c.noise, dt, c.noise_tau_s)
+        a = a + noise
+        m = float(np.linalg.norm(a))
+        a = (a / m if m > 1 else a).astype(np.float32)
+        _record_state(env, t, a, states, boxes)
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            _record_state(env, int(obs["t_us"][0]), np.zeros(3, np.float32), states, boxes)
+            break
+    return states, boxes, info, int(obs["t_us"][0]) + 1
+
+
+def _states_array(states: list) -> np.ndarray:
+    """State rows as a zero-initialised `STATE_DTYPE` array (padding bytes zero: same bytes every run)."""
+    st = np.zeros(len(states), STATE_DTYPE)
+    for i, row in enumerate(states):
+        for name, v in zip(STATE_DTYPE.names, row):
+            st[name][i] = v
+    return st
+
+
+def _rollout_meta(config: RolloutConfig, job: dict[str, Any], src_meta: dict, info: dict, duration: int,
+                  stride_us: int, n_events: int, lab: np.ndarray, st: np.ndarray) -> dict[str, Any]:
+    """``meta.json`` of a rollout sequence: the source's meta, the job, DVS, counts and the episode's outcome."""
+    from simbench.events import DVSConfig
+    from simbench.generate.pipeline import CLASS_NAMES, generator_record
+
+    c = config
+    meta = dict(src_meta)
+    src_seeds, src_gen = meta.pop("seeds", None), meta.pop("generator", None)
+    meta.update({
+        "sequence": job["name"], "split": job["split"], "speed": job["speed"], "speed_name": job["speed_name"],
+        "duration_us": duration, "label_hz": 1e6 / stride_us, "width": c.width, "height": c.height,
+        "class_names": CLASS_NAMES,
+        "seeds": {"dataset": c.seed, "index": job["index"], "scene": job["seeds"]["scene"],
+                  "dvs": job["seeds"]["dvs"], "source": src_seeds},
+        "dvs": {"preset": c.dvs, **dataclasses.asdict(DVSConfig.preset(c.dvs))},
+        "counts": {"events": n_events, "boxes": int(lab.size), "label_times": int(st.size)},
+        "rollout": {"pursuer": "PN (N = 3) on ground truth delayed by delta_us, plus OU exploration noise",
+                    "delta_us": c.delta_us, "noise": c.noise, "noise_tau_s": c.noise_tau_s,
+                    "capture": bool(info["capture"]), "crash": bool(info["crash"]),
+                    "time_to_intercept_s": info["time_to_intercept_s"], "min_range_m": float(info["min_range_m"]),
+                    "steps": int(st.size - 1), "states": "states.npy (simbench.envs.rollouts.STATE_DTYPE)"},
+        "generator": {**generator_record(), "name": GENERATOR_NAME, "source": src_gen},
+    })
+    return meta
+
+
 def record_rollout(config: RolloutConfig, job: dict[str, Any], folder: Path) -> dict[str, Any]:
     """Run one episode and write its files into `folder` (which exists). Returns the meta dict."""
-    from simbench.envs.agents import GroundTruthDetector, PNAgent
+    from simbench.envs.agents import GroundTruthDetector
     from simbench.envs.intercept import InterceptEnv
-    from simbench.envs.intercept_world import quat_wxyz
-    from simbench.generate.pipeline import CLASS_NAMES, canonical_boxes, generator_record
+    from simbench.generate.pipeline import canonical_boxes
 
     c = config
     env = InterceptEnv(scene=c.scene, speed=job["speed"], width=c.width, height=c.height,
@@ -136,35 +209,8 @@ def record_rollout(config: RolloutConfig, job: dict[str, Any], folder: Path) -> 
         n_events[0] += int(ev.size)
 
     env.event_sink = sink
-    rng = np.random.default_rng([int(job["seeds"]["dvs"]), 0xE7])
     try:
-        obs, info = env.reset(seed=int(job["seeds"]["dvs"]), options={"scene_seed": int(job["seeds"]["scene"])})
-        pn = PNAgent()
-        pn.reset(info)
-        noise = np.zeros(3)
-        states, boxes = [], []
-        dt = env.stride_us * 1e-6
-        while True:
-            t = int(obs["t_us"][0])
-            a = np.asarray(pn.act(obs), np.float64)
-            noise = _ou_noise(rng, noise, c.noise, dt, c.noise_tau_s)
-            a = a + noise
-            m = float(np.linalg.norm(a))
-            a = (a / m if m > 1 else a).astype(np.float32)
-            pos, rot = env._poses[t]
-            tgt = env._src.object_states(t)[0]
-            states.append((t, pos, quat_wxyz(rot), env._v.copy(), a, tgt["position_m"], tgt["velocity_mps"]))
-            boxes.append(env._src.labels(t, camera_pose=(pos, quat_wxyz(rot))))
-            obs, _, term, trunc, info = env.step(a)
-            if term or trunc:
-                t = int(obs["t_us"][0])
-                pos, rot = env._poses[t]
-                tgt = env._src.object_states(t)[0]
-                states.append((t, pos, quat_wxyz(rot), env._v.copy(), np.zeros(3, np.float32), tgt["position_m"],
-                               tgt["velocity_mps"]))
-                boxes.append(env._src.labels(t, camera_pose=(pos, quat_wxyz(rot))))
-                break
-        duration = int(obs["t_us"][0]) + 1
+        states, boxes, info, duration = _run_episode(env, c, job)
         writer.close(duration_us=duration)
         src_meta = dict(env._src.meta)
     except BaseException:
@@ -174,29 +220,9 @@ def record_rollout(config: RolloutConfig, job: dict[str, Any], folder: Path) -> 
         env.close()
     lab = canonical_boxes(boxes)
     save_labels(folder / "labels.npy", lab)
-    st = np.zeros(len(states), STATE_DTYPE)
-    for i, row in enumerate(states):
-        for name, v in zip(STATE_DTYPE.names, row):
-            st[name][i] = v
+    st = _states_array(states)
     np.save(folder / "states.npy", st, allow_pickle=False)
-    meta = dict(src_meta)
-    src_seeds, src_gen = meta.pop("seeds", None), meta.pop("generator", None)
-    from simbench.events import DVSConfig
-    meta.update({
-        "sequence": job["name"], "split": job["split"], "speed": job["speed"], "speed_name": job["speed_name"],
-        "duration_us": duration, "label_hz": 1e6 / env.stride_us, "width": c.width, "height": c.height,
-        "class_names": CLASS_NAMES,
-        "seeds": {"dataset": c.seed, "index": job["index"], "scene": job["seeds"]["scene"],
-                  "dvs": job["seeds"]["dvs"], "source": src_seeds},
-        "dvs": {"preset": c.dvs, **dataclasses.asdict(DVSConfig.preset(c.dvs))},
-        "counts": {"events": n_events[0], "boxes": int(lab.size), "label_times": int(st.size)},
-        "rollout": {"pursuer": "PN (N = 3) on ground truth delayed by delta_us, plus OU exploration noise",
-                    "delta_us": c.delta_us, "noise": c.noise, "noise_tau_s": c.noise_tau_s,
-                    "capture": bool(info["capture"]), "crash": bool(info["crash"]),
-                    "time_to_intercept_s": info["time_to_intercept_s"], "min_range_m": float(info["min_range_m"]),
-                    "steps": int(st.size - 1), "states": "states.npy (simbench.envs.rollouts.STATE_DTYPE)"},
-        "generator": {**generator_record(), "name": GENERATOR_NAME, "source": src_gen},
-    })
+    meta = _rollout_meta(c, job, src_meta, info, duration, env.stride_us, n_events[0], lab, st)
     atomic_write_json(folder / "meta.json", meta)
     return meta
 
@@ -260,26 +286,16 @@ def _record(config: RolloutConfig, jobs: list[dict], complete: bool, out: Path) 
 def record_rollouts(config: RolloutConfig, out: str | Path, workers: int = 1) -> dict[str, Any]:
     """Record (or resume) the rollout dataset of `config` under `out`; returns the ``dataset.json`` record."""
     from simbench.envs.parallel import run_parallel
-    from simbench.generate.dataset import (DATASET_JSON, _Lock, check_output_folder, check_scene, read_dataset_json,
-                                           remove_partials)
+    from simbench.generate.dataset import DATASET_JSON, check_request, locked_output, read_dataset_json
     from simbench.generate.pipeline import is_complete
 
-    config.validate()
-    if int(workers) < 1:
-        raise InputError(f"--workers must be >= 1, got {workers}")
-    check_scene(config.scene)
-    out = Path(out)
-    check_output_folder(out, config)
+    out = check_request(config, out, workers)
     existing = read_dataset_json(out)
     if existing is not None and existing.get("generator", {}).get("name") != GENERATOR_NAME:
         raise InputError(f"{out} holds a dataset of {existing.get('generator', {}).get('name')!r}; refusing to write "
                          f"rollouts into it")
     jobs = plan(config)
-    out.mkdir(parents=True, exist_ok=True)
-    lock = _Lock(out)
-    try:
-        check_output_folder(out, config)
-        remove_partials(out)
+    with locked_output(out, config):
         todo = [j for j in jobs if not is_complete(out / j["rel_dir"])]
         if read_dataset_json(out) is None or todo:
             atomic_write_json(out / DATASET_JSON, _record(config, jobs, False, out))
@@ -288,5 +304,3 @@ def record_rollouts(config: RolloutConfig, out: str | Path, workers: int = 1) ->
         rec = _record(config, jobs, True, out)
         atomic_write_json(out / DATASET_JSON, rec)
         return rec
-    finally:
-        lock.release()

@@ -150,11 +150,6 @@ class EventSimulator:
             self._hi = np.zeros(n, np.float32)
 
     @property
-    def t_last_us(self) -> int | None:
-        """Time of the last frame fed (µs), or None before the first."""
-        return self._t_prev
-
-    @property
     def pos_thresholds(self) -> np.ndarray:
         """Per-pixel ON thresholds C_on (H, W), log units (a float64 copy)."""
         return self._con.reshape(self.height, self.width).astype(np.float64)

@@ -94,24 +94,12 @@ class GenerateConfig:
         """Check every field; raise `InputError` naming the first problem. Returns self."""
         if not isinstance(self.scene, str) or not self.scene:
             raise InputError("scene name must be a non-empty string")
-        if len(self.speeds) == 0:
-            raise InputError("need at least one speed")
-        for k in self.speeds:
-            if not (math.isfinite(k) and k > 0):
-                raise InputError(f"speed must be > 0, got {k}")
-        names = [format_speed(k) for k in self.speeds]
-        if len(set(names)) != len(names):
-            raise InputError(f"duplicate speeds {names}")
+        self._check_speeds()
         if int(self.sequences) < 1:
             raise InputError(f"--sequences must be >= 1, got {self.sequences}")
         if int(self.duration_us) < 1000:
             raise InputError(f"duration must be >= 1 ms, got {self.duration_us} µs")
-        if len(self.splits) != 3:
-            raise InputError(f"--splits needs 3 fractions (train val test), got {len(self.splits)}")
-        if any(not math.isfinite(s) or s < 0 for s in self.splits):
-            raise InputError(f"split fractions must be >= 0, got {list(self.splits)}")
-        if abs(sum(self.splits) - 1.0) > 1e-6:
-            raise InputError(f"split fractions must sum to 1, got {list(self.splits)} (sum {sum(self.splits):g})")
+        self._check_splits()
         if not (8 <= int(self.width) <= 65535 and 8 <= int(self.height) <= 65535):
             raise InputError(f"resolution {self.width}x{self.height} out of range (each side 8..65535 px)")
         if int(self.seed) < 0:
@@ -125,6 +113,26 @@ class GenerateConfig:
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be > 0, got {v}")
         return self
+
+    def _check_speeds(self) -> None:
+        """At least one speed, each finite and > 0, no two with the same folder name."""
+        if len(self.speeds) == 0:
+            raise InputError("need at least one speed")
+        for k in self.speeds:
+            if not (math.isfinite(k) and k > 0):
+                raise InputError(f"speed must be > 0, got {k}")
+        names = [format_speed(k) for k in self.speeds]
+        if len(set(names)) != len(names):
+            raise InputError(f"duplicate speeds {names}")
+
+    def _check_splits(self) -> None:
+        """Three fractions (train, val, test), each finite and >= 0, summing to 1."""
+        if len(self.splits) != 3:
+            raise InputError(f"--splits needs 3 fractions (train val test), got {len(self.splits)}")
+        if any(not math.isfinite(s) or s < 0 for s in self.splits):
+            raise InputError(f"split fractions must be >= 0, got {list(self.splits)}")
+        if abs(sum(self.splits) - 1.0) > 1e-6:
+            raise InputError(f"split fractions must sum to 1, got {list(self.splits)} (sum {sum(self.splits):g})")
 
     def lambda_at(self, speed: float) -> float:
         """The adaptive-sampling target λ (px) of the sequences at speed `speed` (see `lambda_scaling`)."""

@@ -3,7 +3,7 @@
 A folder is resumed only by the generator generation that began it (``dataset.json["generator"]["generation"]``,
 absent = 1): another generation is refused before anything is touched.
 
-Reliability rules (issue 4): every sequence folder appears by an atomic rename once complete; a rerun of the same
+Reliability rules: every sequence folder appears by an atomic rename once complete; a rerun of the same
 command skips complete folders and deletes stale ``.tmp-*`` partials before redoing them; an output folder holding
 a dataset with a different config, or anything that is not one of our datasets, is refused before a byte is
 written; one generator at a time per output folder (an ``flock`` on ``OUT/.generate.lock``).
@@ -11,6 +11,7 @@ written; one generator at a time per output folder (an ``flock`` on ``OUT/.gener
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import os
@@ -106,6 +107,33 @@ class _Lock:
         os.close(self._fd)
 
 
+def check_request(config: Any, out: str | Path, workers: int) -> Path:
+    """The checks before a dataset writer (`generate_dataset`, `simbench.envs.rollouts.record_rollouts`) touches
+    anything: `config` valid (its ``validate()``), `workers` >= 1, its scene known and `out` free for it
+    (`check_output_folder`). Returns `out` as a Path."""
+    config.validate()
+    if int(workers) < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
+    check_scene(config.scene)
+    out = Path(out)
+    check_output_folder(out, config)
+    return out
+
+
+@contextlib.contextmanager
+def locked_output(out: Path, config: Any) -> Iterator[None]:
+    """While active, `out` exists and is locked (one writer at a time), checked again for `config` under the
+    lock, with its stale partials removed; the lock is released on exit."""
+    out.mkdir(parents=True, exist_ok=True)
+    lock = _Lock(out)
+    try:
+        check_output_folder(out, config)
+        remove_partials(out)
+        yield
+    finally:
+        lock.release()
+
+
 def remove_partials(out: Path) -> int:
     """Delete stale ``.tmp-*`` folders/files left by an interrupted run; returns how many."""
     n = 0
@@ -195,21 +223,12 @@ def generate_dataset(config: GenerateConfig, out: str | Path, workers: int = 1, 
         progress: show a tqdm bar (sequences done, simulated s per wall s, ETA).
         source_factory: test hook ``"module:function"`` replacing the MuJoCo source (see `pipeline`).
     """
-    config.validate()
-    if int(workers) < 1:
-        raise InputError(f"--workers must be >= 1, got {workers}")
-    check_scene(config.scene)
-    out = Path(out)
-    check_output_folder(out, config)
+    out = check_request(config, out, workers)
     jobs = plan_jobs(config)
     todo = [j for j in jobs if not is_complete(out / j.rel_dir)]
     if check_space and todo:
         check_free_space(out, estimate_bytes(todo))
-    out.mkdir(parents=True, exist_ok=True)
-    lock = _Lock(out)
-    try:
-        check_output_folder(out, config)  # again, under the lock
-        remove_partials(out)
+    with locked_output(out, config):
         if read_dataset_json(out) is None or todo:
             atomic_write_json(out / DATASET_JSON, dataset_record(config, jobs, complete=False, stats=None))
         done_before = len(jobs) - len(todo)
@@ -241,8 +260,6 @@ def generate_dataset(config: GenerateConfig, out: str | Path, workers: int = 1, 
             return old
         atomic_write_json(out / DATASET_JSON, record)
         return record
-    finally:
-        lock.release()
 
 
 __all__ = ["generate_dataset", "check_output_folder", "dataset_stats", "remove_partials"]

@@ -132,131 +132,181 @@ def run_job(job: SequenceJob, out_root: str, source_factory: str | None = None) 
             "timings": meta["timings"]}
 
 
+@dataclasses.dataclass(frozen=True)
+class _TimePlan:
+    """The times (int64 µs) of one sequence: labels, and every render or frame time with what it is for."""
+
+    lambda_px: float
+    label_t: np.ndarray
+    times: np.ndarray
+    is_render: np.ndarray
+    is_frame: np.ndarray
+
+
+def _plan_times(src: Any, job: SequenceJob, timers: StageTimers) -> _TimePlan:
+    """Label times, adaptive render times at the job's λ and frame times (``frames.h5``); prefetches the state
+    at all of them where the source can."""
+    c = job.config
+    with timers("labels"):
+        label_t = np.asarray(src.label_times(), dtype=np.int64)
+    lam = lambda_for(c, job.speed)
+    with timers("sampling"):
+        render_t = np.fromiter(src.sample_times(lambda_px=lam), dtype=np.int64)
+    frame_t = frame_times(int(c["duration_us"]), float(c["frames_hz"])) if c["frames"] else np.zeros(0, np.int64)
+    times = np.union1d(render_t, frame_t)
+    plan = _TimePlan(lam, label_t, times, np.isin(times, render_t), np.isin(times, frame_t))
+    prefetch = getattr(src, "prefetch", None)
+    if prefetch is not None:  # evaluate the state at every render and label time at once
+        with timers("sampling"):
+            prefetch(np.union1d(times, label_t))
+    return plan
+
+
+class _EventSink:
+    """Events of one sequence on their way to ``events.h5``: counted, buffered, appended every `FLUSH_EVENTS`."""
+
+    def __init__(self, writer: EventsWriter, timers: StageTimers):
+        self.writer, self.timers = writer, timers
+        self.buf: list[np.ndarray] = []
+        self.nbuf = self.n_events = self.n_on = 0
+
+    def add(self, ev: np.ndarray) -> None:
+        if ev.dtype != EVENT_DTYPE:
+            raise TypeError(f"simulator events must be EVENT_DTYPE, got {ev.dtype}")
+        self.n_events += int(ev.size)
+        self.n_on += int(np.count_nonzero(ev["p"]))
+        self.buf.append(ev)
+        self.nbuf += ev.size
+        if self.nbuf >= FLUSH_EVENTS:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.buf:
+            ev = np.concatenate(self.buf) if len(self.buf) > 1 else self.buf[0]
+            with self.timers("io"):
+                self.writer.append(ev)
+            self.buf, self.nbuf = [], 0
+
+
+class _LabelCursor:
+    """The source's boxes at the label times, collected in time order up to a render time."""
+
+    def __init__(self, src: Any, label_t: np.ndarray, timers: StageTimers):
+        self.src, self.label_t, self.timers = src, label_t, timers
+        self.boxes: list[np.ndarray] = []
+        self.i = 0
+
+    def until(self, t_end: int) -> None:
+        with self.timers("labels"):
+            while self.i < self.label_t.size and self.label_t[self.i] <= t_end:
+                b = self.src.labels(int(self.label_t[self.i]))
+                if b.dtype != BBOX_DTYPE:
+                    raise TypeError(f"source labels must be BBOX_DTYPE, got {b.dtype}")
+                if b.size:
+                    self.boxes.append(b)
+                self.i += 1
+
+
+def _render_and_simulate(src: Any, sim: Any, plan: _TimePlan, folder: Path, job: SequenceJob,
+                         timers: StageTimers) -> tuple[_EventSink, _LabelCursor]:
+    """Render every time of `plan` in order, feed the renders to `sim` and write ``events.h5`` (and
+    ``frames.h5``), collecting the labels up to each time; on failure the files are aborted."""
+    c = job.config
+    w, h, duration = int(c["width"]), int(c["height"]), int(c["duration_us"])
+    with timers("io"):
+        writer = EventsWriter(folder / "events.h5", h, w)
+        fwriter = FramesWriter(folder / "frames.h5", h, w) if c["frames"] else None
+    sink, cursor = _EventSink(writer, timers), _LabelCursor(src, plan.label_t, timers)
+    try:
+        for t, r, f in zip(plan.times.tolist(), plan.is_render.tolist(), plan.is_frame.tolist()):
+            cursor.until(t)
+            with timers("render"):
+                frame = src.render(t, rgb=bool(f))
+            if f and fwriter is not None:
+                with timers("io"):
+                    fwriter.append(frame.rgb, t)
+            if not r:
+                continue
+            with timers("events"):
+                ev = sim.feed(frame.luminance, t)
+                if ev.size and ev["t"][-1] >= duration:
+                    ev = ev[ev["t"] < duration]
+            if ev.size:
+                sink.add(ev)
+        cursor.until(np.iinfo(np.int64).max)
+        sink.flush()
+        with timers("io"):
+            writer.close(duration_us=duration)
+            if fwriter is not None:
+                fwriter.close()
+    except BaseException:
+        writer.abort()
+        if fwriter is not None:
+            fwriter.close()
+        raise
+    return sink, cursor
+
+
+def _sequence_meta(job: SequenceJob, src_meta: dict, sampling_stats: dict, dvs: Any, plan: _TimePlan,
+                   sink: _EventSink, lab: np.ndarray) -> dict[str, Any]:
+    """``meta.json`` of a sequence (docs/CONTRACTS.md): the source's meta, the job, DVS, sampling and counts."""
+    c = job.config
+    classes, per_class = np.unique(lab["class_id"], return_counts=True)
+    meta = dict(src_meta)
+    src_seeds, src_gen = meta.pop("seeds", None), meta.pop("generator", None)
+    n_events, n_on, renders = sink.n_events, sink.n_on, int(plan.is_render.sum())
+    meta.update({
+        "sequence": job.name,
+        "split": job.split,
+        "speed": job.speed,
+        "speed_name": job.speed_name,
+        "duration_us": int(c["duration_us"]),
+        "label_hz": float(c["label_hz"]),
+        "width": int(c["width"]),
+        "height": int(c["height"]),
+        "class_names": CLASS_NAMES,
+        "seeds": {"dataset": int(c["seed"]), "index": job.index, "scene": job.scene_seed, "dvs": job.dvs_seed,
+                  "source": src_seeds},
+        "dvs": {"preset": c["dvs"], **dataclasses.asdict(dvs)},
+        "sampling": {"lambda_px": plan.lambda_px, "lambda_px_at_1x": float(c["lambda_px"]),
+                     "lambda_scaling": c.get("lambda_scaling", "fixed"), "renders": renders,
+                     "frames_hz": float(c["frames_hz"]) if c["frames"] else None, **sampling_stats},
+        "counts": {"events": n_events, "events_on": n_on, "events_off": n_events - n_on, "boxes": int(lab.size),
+                   "label_times": int(plan.label_t.size), "renders": renders,
+                   "frames": int(plan.is_frame.sum()) if c["frames"] else 0,
+                   "boxes_per_class": {CLASS_NAMES[int(k)] if int(k) < len(CLASS_NAMES) else str(int(k)): int(n)
+                                       for k, n in zip(classes, per_class)}},
+        "generator": {**generator_record(), "source": src_gen},
+    })
+    return meta
+
+
 def write_sequence(job: SequenceJob, folder: Path, factory: Callable[[SequenceJob], Any]) -> dict[str, Any]:
-    """Render, simulate and write one sequence into `folder` (which must exist). Returns its meta dict."""
+    """Render, simulate and write one sequence into `folder` (which must exist). Returns its meta dict.
+
+    Stages: the source (`factory`), its times (`_plan_times`), renders → events → files
+    (`_render_and_simulate`), ``labels.npy``, ``meta.json`` (`_sequence_meta`, with the stage timings)."""
     from simbench.events import EventSimulator
 
     c = job.config
-    w, h, duration = int(c["width"]), int(c["height"]), int(c["duration_us"])
     timers = StageTimers()
     wall0 = time.perf_counter()
     with timers("setup"):
         src = factory(job)
     try:
         dvs = dvs_config(c["dvs"])
-        sim = EventSimulator(h, w, dvs, seed=job.dvs_seed)
+        sim = EventSimulator(int(c["height"]), int(c["width"]), dvs, seed=job.dvs_seed)
+        plan = _plan_times(src, job, timers)
+        sink, cursor = _render_and_simulate(src, sim, plan, folder, job, timers)
         with timers("labels"):
-            label_t = np.asarray(src.label_times(), dtype=np.int64)
-        lam = lambda_for(c, job.speed)
-        with timers("sampling"):
-            render_t = np.fromiter(src.sample_times(lambda_px=lam), dtype=np.int64)
-        frame_t = frame_times(duration, float(c["frames_hz"])) if c["frames"] else np.zeros(0, np.int64)
-        times = np.union1d(render_t, frame_t)
-        is_render = np.isin(times, render_t)
-        is_frame = np.isin(times, frame_t)
-        prefetch = getattr(src, "prefetch", None)
-        if prefetch is not None:  # evaluate the state at every render and label time at once
-            with timers("sampling"):
-                prefetch(np.union1d(times, label_t))
-
-        with timers("io"):
-            writer = EventsWriter(folder / "events.h5", h, w)
-            fwriter = FramesWriter(folder / "frames.h5", h, w) if c["frames"] else None
-        buf: list[np.ndarray] = []
-        nbuf = 0
-        n_events = n_on = 0
-        boxes: list[np.ndarray] = []
-        li = 0
-
-        def flush() -> None:
-            nonlocal buf, nbuf
-            if buf:
-                ev = np.concatenate(buf) if len(buf) > 1 else buf[0]
-                with timers("io"):
-                    writer.append(ev)
-                buf, nbuf = [], 0
-
-        def labels_until(t_end: int) -> None:
-            nonlocal li
-            with timers("labels"):
-                while li < label_t.size and label_t[li] <= t_end:
-                    b = src.labels(int(label_t[li]))
-                    if b.dtype != BBOX_DTYPE:
-                        raise TypeError(f"source labels must be BBOX_DTYPE, got {b.dtype}")
-                    if b.size:
-                        boxes.append(b)
-                    li += 1
-
-        try:
-            for t, r, f in zip(times.tolist(), is_render.tolist(), is_frame.tolist()):
-                labels_until(t)
-                with timers("render"):
-                    frame = src.render(t, rgb=bool(f))
-                if f and fwriter is not None:
-                    with timers("io"):
-                        fwriter.append(frame.rgb, t)
-                if not r:
-                    continue
-                with timers("events"):
-                    ev = sim.feed(frame.luminance, t)
-                    if ev.size and ev["t"][-1] >= duration:
-                        ev = ev[ev["t"] < duration]
-                if ev.size:
-                    if ev.dtype != EVENT_DTYPE:
-                        raise TypeError(f"simulator events must be EVENT_DTYPE, got {ev.dtype}")
-                    n_events += int(ev.size)
-                    n_on += int(np.count_nonzero(ev["p"]))
-                    buf.append(ev)
-                    nbuf += ev.size
-                    if nbuf >= FLUSH_EVENTS:
-                        flush()
-            labels_until(np.iinfo(np.int64).max)
-            flush()
-            with timers("io"):
-                writer.close(duration_us=duration)
-                if fwriter is not None:
-                    fwriter.close()
-        except BaseException:
-            writer.abort()
-            if fwriter is not None:
-                fwriter.close()
-            raise
-
-        with timers("labels"):
-            lab = canonical_boxes(boxes)
+            lab = canonical_boxes(cursor.boxes)
         with timers("io"):
             save_labels(folder / "labels.npy", lab)
         src_meta = dict(src.meta)
         sampling_stats = dict(getattr(src, "sampling_stats", {}) or {})
     finally:
         src.close()
-
-    classes, per_class = np.unique(lab["class_id"], return_counts=True)
-    meta = dict(src_meta)
-    src_seeds, src_gen = meta.pop("seeds", None), meta.pop("generator", None)
-    meta.update({
-        "sequence": job.name,
-        "split": job.split,
-        "speed": job.speed,
-        "speed_name": job.speed_name,
-        "duration_us": duration,
-        "label_hz": float(c["label_hz"]),
-        "width": w,
-        "height": h,
-        "class_names": CLASS_NAMES,
-        "seeds": {"dataset": int(c["seed"]), "index": job.index, "scene": job.scene_seed, "dvs": job.dvs_seed,
-                  "source": src_seeds},
-        "dvs": {"preset": c["dvs"], **dataclasses.asdict(dvs)},
-        "sampling": {"lambda_px": lam, "lambda_px_at_1x": float(c["lambda_px"]),
-                     "lambda_scaling": c.get("lambda_scaling", "fixed"), "renders": int(is_render.sum()),
-                     "frames_hz": float(c["frames_hz"]) if c["frames"] else None, **sampling_stats},
-        "counts": {"events": n_events, "events_on": n_on, "events_off": n_events - n_on, "boxes": int(lab.size),
-                   "label_times": int(label_t.size), "renders": int(is_render.sum()),
-                   "frames": int(is_frame.sum()) if c["frames"] else 0,
-                   "boxes_per_class": {CLASS_NAMES[int(k)] if int(k) < len(CLASS_NAMES) else str(int(k)): int(n)
-                                       for k, n in zip(classes, per_class)}},
-        "generator": {**generator_record(), "source": src_gen},
-    })
+    meta = _sequence_meta(job, src_meta, sampling_stats, dvs, plan, sink, lab)
     t = timers.as_dict()
     t["total"] = round(time.perf_counter() - wall0, 6)
     meta["timings"] = t

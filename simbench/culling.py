@@ -1,0 +1,156 @@
+"""Culling of a `simbench.assembly.SceneAssembly`: which geoms can reach which pixels, and the incremental frames
+of a static rig built on it.
+
+Every test is conservative (it may keep a geom that draws nothing, never drops one that draws a pixel): geoms are
+bounded by their bounding spheres projected as cubes and widened by `simbench.render.CULL_MARGIN_PX`; depths carry
+a depth-buffer margin. `tests/test_render.py` checks that culled renders and labels equal full ones.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from simbench.assembly import SceneAssembly
+from simbench.render import CULL_MARGIN_PX, rgb_to_luminance
+
+#: incremental frames: two dirty rectangles are re-rendered as one when that adds at most this many pixels (one
+#: render's fixed cost — scene set-up, sky, read-back sync — is about that many pixels' worth on llvmpipe)
+REGION_SLACK_PX = 2048
+
+
+def geom_rects(scene: SceneAssembly, data) -> tuple[np.ndarray, np.ndarray]:
+    """(ngeom, 4) conservative pixel rectangles (u0, v0, u1, v1) of the geoms' bounding spheres (the projection
+    of the sphere's bounding cube, widened by `CULL_MARGIN_PX`; infinite for planes and for spheres reaching
+    the camera plane), and (ngeom, 2) the depth range (m, camera z) of those spheres."""
+    m = scene.model
+    R, c = scene.cam(data)
+    p = (data.geom_xpos - c) @ R.T
+    r = m.geom_rbound * (1 + 1e-6) + 1e-6
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    ok = (z - r > 1e-3) & (m.geom_type != int(mujoco.mjtGeom.mjGEOM_PLANE))
+    zz = np.where(ok, np.stack([z - r, z + r]), 1.0)
+    K, M = scene.intr, CULL_MARGIN_PX
+    u = K.cx + K.fx * np.stack([(x - r) / zz, (x + r) / zz]).reshape(4, -1)
+    v = K.cy + K.fy * np.stack([(y - r) / zz, (y + r) / zz]).reshape(4, -1)
+    rect = np.stack([u.min(0) - M, v.min(0) - M, u.max(0) + M, v.max(0) + M], axis=1)
+    rect[~ok] = (-np.inf, -np.inf, np.inf, np.inf)
+    return rect, np.stack([z - r, z + r], axis=1)
+
+
+def plane_may_show(scene: SceneAssembly, p: int, boxes: np.ndarray) -> bool:
+    """False when plane geom `p` provably covers no pixel of the pixel boxes (u0, v0, u1, v1) in the state
+    `scene.data`: the camera is on its front side and every ray through the boxes' corners (widened by
+    `CULL_MARGIN_PX`) points away from it (the ray direction's component along the normal is linear over a box, so
+    the corners decide)."""
+    d = scene.data
+    if np.any(scene.model.geom_size[p, :2] == 0):  # an infinite plane also anchors MuJoCo's haze: always drawn
+        return True
+    nrm = d.geom_xmat[p].reshape(3, 3)[:, 2]
+    if float((d.cam_xpos[scene.cam_id] - d.geom_xpos[p]) @ nrm) <= 0:
+        return True
+    R, _ = scene.cam(d)
+    K, M = scene.intr, CULL_MARGIN_PX
+    b = boxes.astype(np.float64)
+    us = np.concatenate([b[:, 0] - M, b[:, 2] + M, b[:, 0] - M, b[:, 2] + M])
+    vs = np.concatenate([b[:, 1] - M, b[:, 1] - M, b[:, 3] + M, b[:, 3] + M])
+    rays = np.stack([(us - K.cx) / K.fx, (vs - K.cy) / K.fy, np.ones_like(us)], axis=1) @ R  # world dirs
+    return not bool(np.all(rays @ nrm > 1e-9))
+
+
+def plane_may_hide(scene: SceneAssembly) -> np.ndarray:
+    """(n_objects,) bool: in the state `scene.data` some plane geom could hide part of the object (the camera or
+    one of the object's bounding spheres is not strictly on the plane's front side)."""
+    m, d = scene.model, scene.data
+    out = np.zeros(len(scene.objects), bool)
+    for p in np.flatnonzero(m.geom_type == int(mujoco.mjtGeom.mjGEOM_PLANE)):
+        nrm = d.geom_xmat[p].reshape(3, 3)[:, 2]
+        p0 = d.geom_xpos[p]
+        cam_ok = float((d.cam_xpos[scene.cam_id] - p0) @ nrm) > 0
+        for i, o in enumerate(scene.objects):
+            lo = ((d.geom_xpos[o.geoms] - p0) @ nrm - m.geom_rbound[o.geoms]).min() if o.geoms.size else 1.0
+            out[i] |= not (cam_ok and lo > 0)
+    return out
+
+
+def objects_overlap(rect: np.ndarray, near: np.ndarray, far: np.ndarray, in_img: np.ndarray) -> np.ndarray:
+    """(n, n) bool: [i, j] = object j could take pixels of object i (rectangles meet, j partly nearer than i's
+    farthest point, with a depth-buffer margin; both in view)."""
+    ov = ((rect[:, None, 0] < rect[None, :, 2]) & (rect[:, None, 2] > rect[None, :, 0]) &
+          (rect[:, None, 1] < rect[None, :, 3]) & (rect[:, None, 3] > rect[None, :, 1]) &
+          (near[None, :] < far[:, None] * (1 + 1e-3) + 1e-3) & in_img[:, None] & in_img[None, :])
+    np.fill_diagonal(ov, False)
+    return ov
+
+
+def merge_boxes(box: np.ndarray, slack_px: float = 0.0) -> np.ndarray:
+    """Integer pixel boxes (u0, v0, u1, v1): merge two while they overlap or their bounding box is at most
+    `slack_px` px larger than the two together, until no pair qualifies (fewer, larger boxes)."""
+    boxes = [b for b in box.tolist() if b[2] > b[0] and b[3] > b[1]]
+
+    def area(b) -> int:
+        return (b[2] - b[0]) * (b[3] - b[1])
+
+    merged = True
+    while merged and len(boxes) > 1:
+        merged = False
+        out: list = []
+        for b in boxes:
+            for o in out:
+                u = (min(o[0], b[0]), min(o[1], b[1]), max(o[2], b[2]), max(o[3], b[3]))
+                if (b[0] < o[2] and o[0] < b[2] and b[1] < o[3] and o[1] < b[3]) or \
+                        area(u) <= area(b) + area(o) + slack_px:
+                    o[0], o[1], o[2], o[3] = u
+                    merged = True
+                    break
+            else:
+                out.append(list(b))
+        boxes = out
+    return np.array(boxes, np.int64).reshape(-1, 4)
+
+
+class IncrementalFrames:
+    """Static-rig frames from a background and re-rendered object rectangles.
+
+    Only the objects move, so pixels outside the rectangles their geoms cover (`geom_rects`) are those of the
+    background (every geom but the objects', rendered once); a frame is the background with each of these
+    rectangles rendered alone (`FrameRenderer.rgb_region`: an off-axis frustum through the rectangle, drawing only
+    the geoms that reach it), its luminance updated there — a function of the state alone, whatever was rendered
+    before. A rectangle rendered alone equals the same pixels of a full render up to the rasteriser's rounding
+    (`tests/test_render.py` bounds it)."""
+
+    def __init__(self, scene: SceneAssembly, width: int, height: int):
+        self.scene, self.width, self.height = scene, width, height
+        self._background: tuple[np.ndarray, np.ndarray] | None = None
+
+    def frame(self, renderer) -> tuple[np.ndarray, np.ndarray]:
+        """(RGB (H, W, 3) uint8, luminance (H, W) float32) of the state in `scene.data`, fresh arrays."""
+        s, r = self.scene, renderer
+        m = s.model
+        is_obj = s.geom_to_obj[:m.ngeom] >= 0
+        if self._background is None:  # nothing of an object: the pixels no object reaches in any frame
+            bg = r.rgb(s.data, keep=r.in_view(s.data) & ~is_obj).copy()
+            self._background = (bg, rgb_to_luminance(bg))
+        bg, bg_lum = self._background
+        rect, _ = geom_rects(s, s.data)
+        W, H = self.width, self.height
+        cur = rect[is_obj]
+        cur = cur[(cur[:, 0] < W) & (cur[:, 2] > 0) & (cur[:, 1] < H) & (cur[:, 3] > 0)]
+        out, lum = bg.copy(), bg_lum.copy()
+        if not cur.size:
+            return out, lum
+        box = np.stack([np.clip(np.floor(cur[:, 0]), 0, W), np.clip(np.floor(cur[:, 1]), 0, H),
+                        np.clip(np.ceil(cur[:, 2]), 0, W), np.clip(np.ceil(cur[:, 3]), 0, H)], 1).astype(np.int64)
+        box = merge_boxes(box, REGION_SLACK_PX)
+        # per rectangle: the geoms that reach it (objects in view, scenery overlapping it, planes that can show there)
+        reach = ((rect[:, None, 0] < box[None, :, 2]) & (rect[:, None, 2] > box[None, :, 0]) &
+                 (rect[:, None, 1] < box[None, :, 3]) & (rect[:, None, 3] > box[None, :, 1]))
+        plane = np.flatnonzero(m.geom_type == int(mujoco.mjtGeom.mjGEOM_PLANE))
+        for k, (u0, v0, u1, v1) in enumerate(box.tolist()):
+            keep = reach[:, k] & r.in_view(s.data, region=(u0, v0, u1, v1))
+            for p in plane:
+                keep[p] = plane_may_show(s, p, box[k:k + 1])
+            part = r.rgb_region(s.data, (u0, v0, u1, v1), keep=keep)
+            out[v0:v1, u0:u1] = part
+            lum[v0:v1, u0:u1] = rgb_to_luminance(part)
+        return out, lum
