@@ -399,3 +399,25 @@ def test_gl_configure_keeps_the_users_backend():
     assert gl.configure({"MUJOCO_GL": "osmesa"}) == {"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
     assert gl.configure({"MUJOCO_GL": "glfw"}) == {"MUJOCO_GL": "glfw"}
     assert gl.configure({"MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "x"})["PYOPENGL_PLATFORM"] == "x"
+
+
+def test_sequence_renders_through_the_renderer_its_factory_builds():
+    """`renderer_factory` builds the source's renderer (nothing patches a module); one without culling gets full
+    renders."""
+    calls = []
+
+    class Flat:
+        def __init__(self, model, width, height, settings):
+            calls.append((width, height))
+            self.shape = (height, width, 3)
+
+        def rgb(self, data, keep=None):
+            return np.full(self.shape, 128, np.uint8)
+
+        def close(self):
+            pass
+
+    with SequenceSource("drones", seed=0, width=32, height=24, duration_us=100_000, renderer_factory=Flat) as src:
+        r = src.render(0, rgb=True)
+    assert calls == [(32, 24)] and (r.rgb == 128).all()
+    np.testing.assert_array_equal(r.luminance, rgb_to_luminance(r.rgb))
