@@ -187,15 +187,28 @@ class _Run:
                                 f"{settings.tag}.npz")
 
 
+def _shown(path: Path, *bases: Path) -> str:
+    """`path` as the record shows it: relative to the first of `bases` that holds it (the data root, the output
+    folder), else its name — records name no machine's folders."""
+    for base in bases:
+        try:
+            return Path(path).resolve().relative_to(Path(base).resolve()).as_posix()
+        except ValueError:
+            continue
+    return Path(path).name
+
+
 def _datasets(run: _Run) -> dict[str, Any]:
     """Stage 1: the training set first (training can only start from it), then the paired test set."""
     preset, datasets = run.preset, {}
     if run.train:
         run.train_dir, rec = ensure_dataset(run.data_root, preset, "train", tuple(preset.train_speeds_mix),
                                             run.progress)
-        datasets["train"] = {"path": str(run.train_dir), "digest": preset.digest("train"), "stats": rec.get("stats")}
+        datasets["train"] = {"path": _shown(run.train_dir, run.data_root), "digest": preset.digest("train"),
+                             "stats": rec.get("stats")}
     run.test_dir, rec = ensure_dataset(run.data_root, preset, "test", tuple(run.speeds), run.progress)
-    datasets["test"] = {"path": str(run.test_dir), "digest": preset.digest("test"), "stats": rec.get("stats"),
+    datasets["test"] = {"path": _shown(run.test_dir, run.data_root), "digest": preset.digest("test"),
+                        "stats": rec.get("stats"),
                         "sequences_per_speed": preset.test_data.sequences}
     return datasets
 
@@ -372,7 +385,8 @@ def run_study(preset: StudyPreset, speeds: list[float], out: Path, train: bool =
             "test_subset": preset.name == "quick", "keep": preset.keep}
     record = {
         "meta": meta, "speeds": run.speeds, "preset": preset.to_dict(), "datasets": datasets,
-        "checkpoints": {name: {"path": str(p), "sha256": sha256(p)} for name, p in ckpts.items()},
+        "checkpoints": {name: {"path": _shown(p, run.out, run.ckpt_dir), "sha256": sha256(p)}
+                        for name, p in ckpts.items()},
         "kalman": {"config": asdict(kcfg), "tuning": kalman_tuning, "tuned": bool(train)},
         "eval_settings": {**asdict(settings), "tuning": eval_tuning, "tuned": bool(train)},
         "rows": rows, "uncertainty": uncertainty, "latency_loss": latency_loss(rows, run.speeds),
