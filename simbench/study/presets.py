@@ -82,6 +82,7 @@ class StudyPreset:
         fusion_init, fusion_warmup_steps: the fusion module's initialisation (``paper`` | ``gate``) for the
             residual ChronoFuse models, and the fine-tune's first steps that train only the fusion module
             (`chronofuse.train.TrainConfig`).
+        no_past_rows: score the ``<model>@no-past`` rows (the fusion diagnostic; three more prediction passes).
         nms_ious, score_cuts: the evaluation settings tried on the 1× validation split when training (the pair of
             highest mean validation sAP over the six models at Δ is used on the test set and shipped in
             ``eval.json``); without training, the shipped choice, else the first of each.
@@ -114,6 +115,7 @@ class StudyPreset:
     keep: str = "best"
     fusion_init: str = "paper"
     fusion_warmup_steps: int = 0
+    no_past_rows: bool = True
     nms_ious: tuple[float, ...] = (0.45, 0.65)
     score_cuts: tuple[float, ...] = (0.01, 0.001)
     workers: int = 2
@@ -148,7 +150,9 @@ class StudyPreset:
 PRESETS: dict[str, StudyPreset] = {
     "full": StudyPreset(name="full"),
     # the first 4 of full's 10 test sequences (per-sequence seeds derive from (seed, index)): ≤ 10 min from nothing
-    "quick": StudyPreset(name="quick", needs_training=False, test_data=DataSpec(4, 3.0, (0.0, 0.0, 1.0), 1000)),
+    # without the @no-past rows (a third of its prediction work; the full record has them)
+    "quick": StudyPreset(name="quick", needs_training=False, test_data=DataSpec(4, 3.0, (0.0, 0.0, 1.0), 1000),
+                         no_past_rows=False),
     "gpu": StudyPreset(name="gpu", resolution="384x256", size="tiny", pretrain_steps=20000, steps=5000,
                        train_data=DataSpec(64, 5.0, (0.85, 0.15, 0.0), 1),
                        test_data=DataSpec(16, 5.0, (0.0, 0.0, 1.0), 1000),

@@ -175,6 +175,11 @@ class _Run:
     runs_dir: Path | None = None
 
     @property
+    def rows(self) -> tuple[Row, ...]:
+        """The rows this run scores (`ROWS`, without the ``@no-past`` ones unless the preset asks for them)."""
+        return tuple(r for r in ROWS if self.preset.no_past_rows or not r.no_past)
+
+    @property
     def pred_dir(self) -> Path:
         return self.data_root / "predictions"
 
@@ -283,9 +288,9 @@ def _kalman(run: _Run, ckpts: dict[str, Path], settings: EvalSettings, data_cfg:
 def _predict(run: _Run, ckpts: dict[str, Path], settings: EvalSettings) -> dict[tuple[str, float], Path]:
     """Stage 4: the cached test predictions of every row's model (and past setting) at every speed."""
     cache = {(r.key, k): run.cache(r.model, ckpts[r.model], run.test_dir, "test", k, settings, r.no_past)
-             for r in ROWS for k in run.speeds}
+             for r in run.rows for k in run.speeds}
     tasks = {str(c): (str(ckpts[r.model]), str(run.test_dir), k, "test", str(c), settings, run.preset.device,
-                      r.no_past) for r in ROWS for k in run.speeds for c in [cache[(r.key, k)]]}
+                      r.no_past) for r in run.rows for k in run.speeds for c in [cache[(r.key, k)]]}
     _run_predictions(run.preset, list(tasks.values()), "predict", run.progress)
     return cache
 
@@ -313,9 +318,9 @@ def _score(run: _Run, cache: dict, kcfg: KalmanConfig, data_cfg: Any, horizon: i
     preset, names = run.preset, _test_names(run)
     draws = resample_draws(len(names), preset.bootstrap, seed=0) if preset.bootstrap > 0 else np.zeros((0, 0))
     tasks = [(r.key, str(cache[(r.key, k)]), r.method, horizon if r.delta else 0, kcfg, str(run.test_dir), k,
-              data_cfg, draws, names) for r in ROWS for k in run.speeds]
-    rows: dict[str, dict[str, dict]] = {r.key: {} for r in ROWS}
-    replicates: dict[str, dict[str, Any]] = {r.key: {} for r in ROWS}
+              data_cfg, draws, names) for r in run.rows for k in run.speeds]
+    rows: dict[str, dict[str, dict]] = {r.key: {} for r in run.rows}
+    replicates: dict[str, dict[str, Any]] = {r.key: {} for r in run.rows}
     with _pool(preset) as pool:
         for key, k, row, reps in tqdm(pool.map(_score_task, *zip(*tasks)), total=len(tasks), desc="evaluate",
                                       unit="row", disable=not run.progress):
