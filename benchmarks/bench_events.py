@@ -3,8 +3,8 @@
 
 Input: a periodic smoothed-noise texture (Gaussian-blurred white noise, blur σ = --sigma-px px, log-luminance std
 --log-std around luminance 0.3) shifted 1 px per frame, one frame every --frame-us µs (default 1 ms), float32
-linear luminance (or uint8 with --uint8). The default texture gives roughly the event density of the v2e reference
-measurement quoted in issue 2 (562 frames/s and 0.42 Mev/s at 320×240, i.e. ≈ 750 events per frame).
+linear luminance (or uint8 with --uint8). The default texture gives roughly the event density of a v2e reference
+measurement (562 frames/s and 0.42 Mev/s at 320×240, i.e. ≈ 750 events per frame).
 
 Only `feed` is timed (frame slicing is outside the clock). Reported: frames/s and Mev/s from wall time and from
 this process's CPU time (the CPU-time figure is less disturbed by other jobs on a shared machine), and the cost
@@ -16,8 +16,8 @@ per pixel per frame (ns), which should be flat across resolutions (cost linear i
 A second table, "rendered-like frames", feeds `MovingDisc` frames (static low-contrast background, one textured
 disc of radius 30 px moving 0.4 px/ms) at 320×240 with an adaptive-looking frame step: --rendered-frame-us
 (default 7500 µs) times a factor drawn uniformly in [1 − --rendered-jitter, 1 + --rendered-jitter] per frame
-(seeded), as `simbench generate` does with its adaptive step. This is the case where the photoreceptor low-pass
-used to cost a least-squares polynomial fit per frame (several ms); report it with CPU time.
+(seeded), as `simbench generate` does with its adaptive step: the photoreceptor low-pass with irregular frame
+steps; report it with CPU time.
 
 ``--compare [--baseline-ref REF]``: frames/s (process CPU time) of both presets over pans of different event
 densities (≈ 0.002 to ≈ 0.05 events per pixel per frame) with the irregular frame steps `simbench generate` feeds
@@ -220,12 +220,8 @@ def profile(args) -> None:
     print(f"# load after: {os.getloadavg()[0]:.2f}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    import sys
-    if argv is None and len(sys.argv) == 3 and sys.argv[1] == "--worker":
-        import json
-        print(json.dumps(_worker_events(json.loads(sys.argv[2]))))
-        return 0
+def _parser() -> argparse.ArgumentParser:
+    """The benchmark's flags (see the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=3000, help="timed frames at 320x240 (default 3000)")
     ap.add_argument("--frames-hd", type=int, default=300, help="timed frames at 1280x720 (default 300)")
@@ -248,26 +244,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", action="store_true", help="where a feed's time goes per density (see above)")
     ap.add_argument("--jitter", type=float, default=0.5, help="relative frame-step jitter for --compare")
     ap.add_argument("--reps", type=int, default=3, help="repetitions per case for --compare (median)")
-    args = ap.parse_args(argv)
-    if args.profile:
-        profile(args)
-        return 0
-    if args.compare:
-        args.baseline_root = None
-        if args.baseline_ref:
-            from baseline import exported_ref
-            with exported_ref(args.baseline_ref) as (root, commit):
-                print(f"# baseline {args.baseline_ref} = {commit[:12]}")
-                args.baseline_root = str(root)
-                compare(args)
-        else:
-            compare(args)
-        return 0
-    if args.frames < 1 or args.frames_hd < 1 or args.frame_us < 1:
-        ap.error("--frames, --frames-hd and --frame-us must be >= 1")
-    if args.rendered_frames < 0 or args.rendered_frame_us < 2 or not 0.0 <= args.rendered_jitter < 1.0:
-        ap.error("--rendered-frames must be >= 0, --rendered-frame-us >= 2, --rendered-jitter in [0, 1)")
+    return ap
 
+
+def pan_and_rendered_tables(args) -> None:
+    """The default run: the textured-pan table at 320x240 and 1280x720, then the rendered-like frames."""
     load = os.getloadavg()
     print(f"# bench_events: textured pan 1 px/frame, frame interval {args.frame_us} µs, "
           f"{'uint8' if args.uint8 else 'float32'} input, texture sigma {args.sigma_px} px, log-std {args.log_std}")
@@ -294,6 +275,35 @@ def main(argv: list[str] | None = None) -> int:
                   f"| {r['ev_per_frame']:.0f} | {r['ms_cpu']:.3f} | {r['ms_wall']:.3f} |", flush=True)
     load = os.getloadavg()
     print(f"# load average after run {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    import sys
+    if argv is None and len(sys.argv) == 3 and sys.argv[1] == "--worker":
+        import json
+        print(json.dumps(_worker_events(json.loads(sys.argv[2]))))
+        return 0
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.profile:
+        profile(args)
+        return 0
+    if args.compare:
+        args.baseline_root = None
+        if args.baseline_ref:
+            from baseline import exported_ref
+            with exported_ref(args.baseline_ref) as (root, commit):
+                print(f"# baseline {args.baseline_ref} = {commit[:12]}")
+                args.baseline_root = str(root)
+                compare(args)
+        else:
+            compare(args)
+        return 0
+    if args.frames < 1 or args.frames_hd < 1 or args.frame_us < 1:
+        ap.error("--frames, --frames-hd and --frame-us must be >= 1")
+    if args.rendered_frames < 0 or args.rendered_frame_us < 2 or not 0.0 <= args.rendered_jitter < 1.0:
+        ap.error("--rendered-frames must be >= 0, --rendered-frame-us >= 2, --rendered-jitter in [0, 1)")
+    pan_and_rendered_tables(args)
     return 0
 
 

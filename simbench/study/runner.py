@@ -175,6 +175,11 @@ class _Run:
     runs_dir: Path | None = None
 
     @property
+    def rows(self) -> tuple[Row, ...]:
+        """The rows this run scores (`ROWS`, without the ``@no-past`` ones unless the preset asks for them)."""
+        return tuple(r for r in ROWS if self.preset.no_past_rows or not r.no_past)
+
+    @property
     def pred_dir(self) -> Path:
         return self.data_root / "predictions"
 
@@ -187,15 +192,28 @@ class _Run:
                                 f"{settings.tag}.npz")
 
 
+def _shown(path: Path, *bases: Path) -> str:
+    """`path` as the record shows it: relative to the first of `bases` that holds it (the data root, the output
+    folder), else its name — records name no machine's folders."""
+    for base in bases:
+        try:
+            return Path(path).resolve().relative_to(Path(base).resolve()).as_posix()
+        except ValueError:
+            continue
+    return Path(path).name
+
+
 def _datasets(run: _Run) -> dict[str, Any]:
     """Stage 1: the training set first (training can only start from it), then the paired test set."""
     preset, datasets = run.preset, {}
     if run.train:
         run.train_dir, rec = ensure_dataset(run.data_root, preset, "train", tuple(preset.train_speeds_mix),
                                             run.progress)
-        datasets["train"] = {"path": str(run.train_dir), "digest": preset.digest("train"), "stats": rec.get("stats")}
+        datasets["train"] = {"path": _shown(run.train_dir, run.data_root), "digest": preset.digest("train"),
+                             "stats": rec.get("stats")}
     run.test_dir, rec = ensure_dataset(run.data_root, preset, "test", tuple(run.speeds), run.progress)
-    datasets["test"] = {"path": str(run.test_dir), "digest": preset.digest("test"), "stats": rec.get("stats"),
+    datasets["test"] = {"path": _shown(run.test_dir, run.data_root), "digest": preset.digest("test"),
+                        "stats": rec.get("stats"),
                         "sequences_per_speed": preset.test_data.sequences}
     return datasets
 
@@ -270,9 +288,9 @@ def _kalman(run: _Run, ckpts: dict[str, Path], settings: EvalSettings, data_cfg:
 def _predict(run: _Run, ckpts: dict[str, Path], settings: EvalSettings) -> dict[tuple[str, float], Path]:
     """Stage 4: the cached test predictions of every row's model (and past setting) at every speed."""
     cache = {(r.key, k): run.cache(r.model, ckpts[r.model], run.test_dir, "test", k, settings, r.no_past)
-             for r in ROWS for k in run.speeds}
+             for r in run.rows for k in run.speeds}
     tasks = {str(c): (str(ckpts[r.model]), str(run.test_dir), k, "test", str(c), settings, run.preset.device,
-                      r.no_past) for r in ROWS for k in run.speeds for c in [cache[(r.key, k)]]}
+                      r.no_past) for r in run.rows for k in run.speeds for c in [cache[(r.key, k)]]}
     _run_predictions(run.preset, list(tasks.values()), "predict", run.progress)
     return cache
 
@@ -300,9 +318,9 @@ def _score(run: _Run, cache: dict, kcfg: KalmanConfig, data_cfg: Any, horizon: i
     preset, names = run.preset, _test_names(run)
     draws = resample_draws(len(names), preset.bootstrap, seed=0) if preset.bootstrap > 0 else np.zeros((0, 0))
     tasks = [(r.key, str(cache[(r.key, k)]), r.method, horizon if r.delta else 0, kcfg, str(run.test_dir), k,
-              data_cfg, draws, names) for r in ROWS for k in run.speeds]
-    rows: dict[str, dict[str, dict]] = {r.key: {} for r in ROWS}
-    replicates: dict[str, dict[str, Any]] = {r.key: {} for r in ROWS}
+              data_cfg, draws, names) for r in run.rows for k in run.speeds]
+    rows: dict[str, dict[str, dict]] = {r.key: {} for r in run.rows}
+    replicates: dict[str, dict[str, Any]] = {r.key: {} for r in run.rows}
     with _pool(preset) as pool:
         for key, k, row, reps in tqdm(pool.map(_score_task, *zip(*tasks)), total=len(tasks), desc="evaluate",
                                       unit="row", disable=not run.progress):
@@ -372,7 +390,8 @@ def run_study(preset: StudyPreset, speeds: list[float], out: Path, train: bool =
             "test_subset": preset.name == "quick", "keep": preset.keep}
     record = {
         "meta": meta, "speeds": run.speeds, "preset": preset.to_dict(), "datasets": datasets,
-        "checkpoints": {name: {"path": str(p), "sha256": sha256(p)} for name, p in ckpts.items()},
+        "checkpoints": {name: {"path": _shown(p, run.out, run.ckpt_dir), "sha256": sha256(p)}
+                        for name, p in ckpts.items()},
         "kalman": {"config": asdict(kcfg), "tuning": kalman_tuning, "tuned": bool(train)},
         "eval_settings": {**asdict(settings), "tuning": eval_tuning, "tuned": bool(train)},
         "rows": rows, "uncertainty": uncertainty, "latency_loss": latency_loss(rows, run.speeds),
