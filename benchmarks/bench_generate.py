@@ -36,7 +36,6 @@ from pathlib import Path
 import numpy as np
 
 import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
-
 from simbench.generate import make_config, plan_jobs
 from simbench.generate.pipeline import real_source, write_sequence
 

@@ -29,10 +29,9 @@ import os
 import platform
 import time
 
-import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
-
 import numpy as np
 
+import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 from simbench.scenes import list_scenes
 from simbench.sequence import SequenceSource
 

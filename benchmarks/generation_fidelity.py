@@ -27,9 +27,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
-
 import numpy as np
+
+import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sampling_fidelity import compare, summarise

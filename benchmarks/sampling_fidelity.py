@@ -30,10 +30,9 @@ import sys
 import time
 from pathlib import Path
 
-import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
-
 import numpy as np
 
+import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 from chronofuse.io import EVENT_DTYPE
 from chronofuse.representations import stacked_histogram
 from simbench.events import DVSConfig, EventSimulator

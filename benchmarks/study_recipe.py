@@ -33,8 +33,8 @@ from pathlib import Path
 
 import yaml
 
-from chronofuse.fileio import atomic_write_bytes, atomic_write_json
 from chronofuse.checkpoint import read_checkpoint
+from chronofuse.fileio import atomic_write_bytes, atomic_write_json
 from chronofuse.train import read_log, train
 from simbench.generate import generate_dataset
 from simbench.generate.config import make_config

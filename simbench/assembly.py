@@ -18,8 +18,16 @@ import numpy as np
 from chronofuse.errors import InputError
 from simbench import assets as A
 from simbench import labels as L
-from simbench.motion import (CameraRig, DroneTrajectory, FlapCycle, Trajectory, View, bird_trajectory,
-                             flicker_alpha, insect_trajectory)
+from simbench.motion import (
+    CameraRig,
+    DroneTrajectory,
+    FlapCycle,
+    Trajectory,
+    View,
+    bird_trajectory,
+    flicker_alpha,
+    insect_trajectory,
+)
 from simbench.render import Intrinsics, camera_world_to_cv
 from simbench.scenes import SceneConfig
 

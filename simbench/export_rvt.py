@@ -31,8 +31,8 @@ import numpy as np
 
 from chronofuse.datasets.simbench import find_sequences
 from chronofuse.errors import InputError
-from chronofuse.io import BBOX_DTYPE, EventsReader, load_labels
 from chronofuse.fileio import atomic_directory
+from chronofuse.io import BBOX_DTYPE, EventsReader, load_labels
 from chronofuse.representations import COUNT_CUTOFF, NBINS, stacked_histogram
 
 DT_MS = 50

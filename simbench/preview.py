@@ -16,6 +16,7 @@ from chronofuse.datasets import load_sequence
 from chronofuse.errors import InputError
 from chronofuse.viz import draw_boxes, event_frame
 
+
 def render_preview(seq_path: str | Path, out: str | Path, fps: float = 30.0, window_ms: float | None = None,
                    start_s: float = 0.0, duration_s: float | None = None, scale: int = 2) -> dict[str, Any]:
     """Write an mp4 (``mp4v``) preview of one sequence folder; returns ``{"frames", "width", "height"}``."""

@@ -19,8 +19,8 @@ from typing import Any
 
 import yaml
 
-from chronofuse.errors import InputError
 from chronofuse.classes import SYNTHETIC_CLASS_IDS as CLASS_IDS
+from chronofuse.errors import InputError
 
 #: archetypes per class (procedural builders in `simbench.assets`)
 ARCHETYPES: dict[str, tuple[str, ...]] = {

@@ -31,8 +31,8 @@ import numpy as np
 
 from chronofuse.datasets.simbench import find_sequences
 from chronofuse.errors import InputError
-from chronofuse.io import EventsReader, EventsWriter, load_labels, save_labels
 from chronofuse.fileio import atomic_directory, atomic_write_json
+from chronofuse.io import EventsReader, EventsWriter, load_labels, save_labels
 
 #: events per read/write chunk
 CHUNK = 1 << 20

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chronofuse.baselines import (ConstantVelocity, KalmanConfig, KalmanExtrapolator, associate, extrapolate,
-                                  iou_matrix)
+from chronofuse.baselines import ConstantVelocity, KalmanConfig, KalmanExtrapolator, associate, extrapolate, iou_matrix
 from chronofuse.eval import evaluate_streaming, tune_kalman
 from chronofuse.io import BBOX_DTYPE
 

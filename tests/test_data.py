@@ -8,16 +8,28 @@ import numpy as np
 import pytest
 import torch
 
-from chronofuse.data import (AugmentConfig, AugmentParams, DataConfig, LabelIndex, MixedBatcher, SequenceSet,
-                             SequenceSteps, apply_to_frames, apply_to_targets, open_sequences, sample_params,
-                             step_times, stream_batches)
-from chronofuse.units import ms_to_us
-from chronofuse.padding import pad_to_multiple
+from chronofuse.data import (
+    AugmentConfig,
+    AugmentParams,
+    DataConfig,
+    LabelIndex,
+    MixedBatcher,
+    SequenceSet,
+    SequenceSteps,
+    apply_to_frames,
+    apply_to_targets,
+    open_sequences,
+    sample_params,
+    step_times,
+    stream_batches,
+)
 from chronofuse.data.synthetic import toy_sequence, write_toy_dataset, write_toy_sequence
 from chronofuse.datasets import Sequence, load_sequence
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE, make_events, write_events
+from chronofuse.padding import pad_to_multiple
 from chronofuse.representations import stacked_histogram
+from chronofuse.units import ms_to_us
 
 
 def mem_sequence(events: np.ndarray, labels: np.ndarray, h: int = 32, w: int = 32, duration: int = 500_000,

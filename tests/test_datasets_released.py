@@ -20,7 +20,7 @@ import h5py
 import hdf5plugin
 import numpy as np
 import pytest
-from released_layouts import ECF_FIXTURE, encode_evt3, evflying_array, ecf_fixture_events, write_tmp_index
+from released_layouts import ECF_FIXTURE, ecf_fixture_events, encode_evt3, evflying_array, write_tmp_index
 
 from chronofuse.cli import main as cli_main
 from chronofuse.datasets import find_sequences, load_sequence

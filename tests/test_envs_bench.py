@@ -37,8 +37,8 @@ def test_bench_oracles_and_skip(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_bench_with_untrained_rvt_checkpoint(tmp_path):
-    from chronofuse.models import build_model
     from chronofuse.checkpoint import save_checkpoint
+    from chronofuse.models import build_model
     from chronofuse.runconfig import TrainConfig
 
     model = build_model(size="nano", variant="rvt", num_classes=3)

@@ -4,8 +4,14 @@ weights give COCOeval on a dataset with those images duplicated; intervals cover
 import numpy as np
 import pytest
 
-from chronofuse.eval.bootstrap import (coco_matches, percentile_ci, replicate_aps, resample_draws, sequence_weights,
-                                       weighted_ap)
+from chronofuse.eval.bootstrap import (
+    coco_matches,
+    percentile_ci,
+    replicate_aps,
+    resample_draws,
+    sequence_weights,
+    weighted_ap,
+)
 from chronofuse.eval.coco import build_coco_datasets, run_cocoeval
 
 

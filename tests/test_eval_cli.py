@@ -116,9 +116,9 @@ def test_eval_cli_bad_input(dataset, tmp_path, capsys):
 def _tiny_checkpoint(path):
     import torch
 
+    from chronofuse.checkpoint import save_checkpoint
     from chronofuse.data.config import DataConfig
     from chronofuse.models import build_model
-    from chronofuse.checkpoint import save_checkpoint
     from chronofuse.runconfig import TrainConfig
 
     torch.manual_seed(0)

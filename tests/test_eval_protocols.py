@@ -5,10 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chronofuse.eval import (RuntimeModel, evaluate_streaming, make_pairs, pair_fixed_horizon, pair_streaming,
-                             recovery_fraction, simulate_worker)
-from chronofuse.timegrid import nearest_index
+from chronofuse.eval import (
+    RuntimeModel,
+    evaluate_streaming,
+    make_pairs,
+    pair_fixed_horizon,
+    pair_streaming,
+    recovery_fraction,
+    simulate_worker,
+)
 from chronofuse.io import BBOX_DTYPE
+from chronofuse.timegrid import nearest_index
 
 PERIOD = 16667  # 60 Hz labels
 D = 33334       # two label periods

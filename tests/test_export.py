@@ -6,11 +6,11 @@ import h5py
 import hdf5plugin  # noqa: F401
 import numpy as np
 import pytest
+from fakes import write_tiny_sequence
 
 from chronofuse.io import BBOX_DTYPE
 from simbench.cli import main
 from simbench.export_rvt import REPR_NAME, crop_to_fov, export_rvt, rvt_timestamps
-from fakes import write_tiny_sequence
 
 
 def direct_histogram(ev: np.ndarray, t_end: int, dt: int, h: int, w: int) -> np.ndarray:

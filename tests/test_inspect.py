@@ -5,11 +5,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from fakes import write_tiny_sequence
 
 from chronofuse.io import BBOX_DTYPE
 from simbench.cli import main
 from simbench.inspect import dataset_summary, track_speeds
-from fakes import write_tiny_sequence
 
 
 def test_track_speeds_exact():

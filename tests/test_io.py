@@ -6,8 +6,18 @@ import numpy as np
 import pytest
 
 from chronofuse.errors import InputError
-from chronofuse.io import (BBOX_DTYPE, EVENT_DTYPE, EventsReader, EventsWriter, load_labels, make_events,
-                           ms_to_idx_from_times, read_events, save_labels, write_events)
+from chronofuse.io import (
+    BBOX_DTYPE,
+    EVENT_DTYPE,
+    EventsReader,
+    EventsWriter,
+    load_labels,
+    make_events,
+    ms_to_idx_from_times,
+    read_events,
+    save_labels,
+    write_events,
+)
 
 
 def _random_events(n, seed=0, t_max=2_000_000, w=64, h=48):

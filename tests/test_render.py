@@ -13,8 +13,8 @@ from scipy.spatial.transform import Rotation
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE
 from simbench.render import SRGB_TO_LINEAR, Intrinsics, rgb_to_luminance
-from simbench.scenes import BackgroundConfig, CameraConfig, ObjectGroup, SceneConfig, load_scene
 from simbench.sampling import project_many
+from simbench.scenes import BackgroundConfig, CameraConfig, ObjectGroup, SceneConfig, load_scene
 from simbench.sequence import SequenceSource
 
 BARE = BackgroundConfig(ground="none", clouds=(0, 0), vegetation=(0, 0), trees=(0, 0))

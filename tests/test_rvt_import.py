@@ -296,10 +296,10 @@ def test_latency_accepts_partition_split(toy, tmp_path, capsys):
 def test_eval_on_rvt_preprocessed_layout(tmp_path, capsys):
     """`eval --format rvt`: RVT's stored histograms are the model's input (the layout has no events)."""
     from fakes import write_tiny_sequence
-    from simbench.cli import main as simbench_main
 
     from chronofuse.data.config import DataConfig
     from chronofuse.data.windows import SequenceSteps
+    from simbench.cli import main as simbench_main
 
     src = tmp_path / "ds"
     write_tiny_sequence(src / "speed_1x" / "test" / "seq_0000", seed=5, n_events=4000, duration_us=600_000,

@@ -6,8 +6,16 @@ import numpy as np
 import pytest
 
 from chronofuse.errors import InputError
-from simbench.motion import (DRONE_LIMITS, CameraRig, DroneTrajectory, FlapCycle, View, bird_trajectory,
-                             insect_trajectory, mat2quat)
+from simbench.motion import (
+    DRONE_LIMITS,
+    CameraRig,
+    DroneTrajectory,
+    FlapCycle,
+    View,
+    bird_trajectory,
+    insect_trajectory,
+    mat2quat,
+)
 from simbench.scenes import CameraConfig, SceneConfig, list_scenes, load_scene, scene_from_dict
 
 BUILTIN = ["birds", "drones", "insects", "intercept", "mixed"]

@@ -9,13 +9,13 @@ import h5py
 import hdf5plugin  # noqa: F401
 import numpy as np
 import pytest
+from fakes import write_tiny_sequence
 
 from chronofuse.datasets import load_sequence
 from chronofuse.errors import InputError
 from chronofuse.io import EventsReader, load_labels, read_events
 from simbench.cli import main
 from simbench.timewarp import parse_factor, timewarp, warp_duration, warp_times
-from fakes import write_tiny_sequence
 
 
 def test_warp_times_exact():

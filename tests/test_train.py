@@ -14,15 +14,15 @@ import numpy as np
 import pytest
 import torch
 
+from chronofuse.checkpoint import read_checkpoint
 from chronofuse.cli import main as cli_main
 from chronofuse.data.synthetic import write_toy_dataset
 from chronofuse.datasets import find_sequences, load_sequence
 from chronofuse.errors import InputError
 from chronofuse.inference import load_checkpoint, predict_sequence
 from chronofuse.io import BBOX_DTYPE
-from chronofuse.train import COLUMNS, read_log, train
 from chronofuse.runconfig import TrainConfig, scaled_lr
-from chronofuse.checkpoint import read_checkpoint
+from chronofuse.train import COLUMNS, read_log, train
 from chronofuse.train.optim import build_optimizer, build_scheduler
 
 REPO = Path(__file__).resolve().parents[1]

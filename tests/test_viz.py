@@ -5,8 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 from chronofuse.io import BBOX_DTYPE, make_events
-from chronofuse.viz import (BACKGROUND_BGR, CLASS_BGR, GT_BGR, OFF_BGR, ON_BGR, PRED_BGR, draw_boxes,
-                            draw_truth_and_predictions, event_frame, histogram_frame)
+from chronofuse.viz import (
+    BACKGROUND_BGR,
+    CLASS_BGR,
+    GT_BGR,
+    OFF_BGR,
+    ON_BGR,
+    PRED_BGR,
+    draw_boxes,
+    draw_truth_and_predictions,
+    event_frame,
+    histogram_frame,
+)
 
 
 def test_event_frame_latest_event_wins():

@@ -17,8 +17,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from chronofuse.units import ms_to_us
     from chronofuse.errors import InputError
+    from chronofuse.units import ms_to_us
 
     h = ms_to_us(args.horizon_ms)
     if h <= 0:

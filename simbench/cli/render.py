@@ -34,9 +34,8 @@ def run(args: argparse.Namespace) -> int:
 
     from chronofuse.fileio import atomic_path
     from chronofuse.viz import draw_boxes
-    from simbench.sequence import SequenceSource
-
     from simbench.generate.config import parse_resolution
+    from simbench.sequence import SequenceSource
 
     w, h = parse_resolution(args.resolution)
     if not (args.duration > 0 and np.isfinite(args.duration)):

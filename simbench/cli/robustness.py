@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-
 #: where each preset writes by default: only a full (training) run replaces the committed record
 DEFAULT_OUT = {"full": Path("results/robustness"), "quick": Path("results/robustness/quick"),
                "gpu": Path("results/robustness/gpu"), "toy": Path("results/robustness/toy")}

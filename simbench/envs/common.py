@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from chronofuse.units import DEFAULT_PERIOD_US
 from chronofuse.errors import InputError
+from chronofuse.units import DEFAULT_PERIOD_US
 
 #: one env step (µs): the 33.333 ms period of the data defaults
 STRIDE_US = DEFAULT_PERIOD_US
@@ -16,7 +16,7 @@ T_MAX_US = 3_600_000_000
 def dvs_config(dvs: Any):
     """`DVSConfig` from a preset name ("clean", "noisy", "realistic"; `DVSConfig.preset`) or a `DVSConfig`
     (returned unchanged); anything else raises `InputError`."""
-    from simbench.events import DVSConfig, PRESETS
+    from simbench.events import PRESETS, DVSConfig
 
     if isinstance(dvs, DVSConfig):
         return dvs

@@ -16,8 +16,8 @@ from chronofuse.representations import COUNT_CUTOFF, HISTOGRAM_CHANNELS, stacked
 from chronofuse.viz import draw_truth_and_predictions
 from simbench.envs import intercept_world as W
 from simbench.envs.agents import GroundTruthDetector
-from simbench.envs.intercept_scenario import InterceptScenario, install_target, sample_target
 from simbench.envs.common import STRIDE_US, T_MAX_US, dvs_config
+from simbench.envs.intercept_scenario import InterceptScenario, install_target, sample_target
 
 _POS_LIM = 1.0e4
 #: the default scenario of `Intercept-v0` (simbench.envs.intercept_scenario)

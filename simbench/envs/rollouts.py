@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from chronofuse.errors import InputError
-from chronofuse.io import EventsWriter, save_labels
 from chronofuse.fileio import atomic_write_json
+from chronofuse.io import EventsWriter, save_labels
 from chronofuse.units import DEFAULT_PERIOD_US
 
 #: per label time of a rollout sequence (``states.npy``); times µs, positions m, velocities m/s, quaternion wxyz

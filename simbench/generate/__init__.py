@@ -8,8 +8,15 @@ Modules: `config` (dataclass + validation), `plan` (names, seeds, splits, jobs),
 `backends` (serial / spawn pool / Ray), `dataset` (resume, locking, dataset.json), `diskspace` (estimate + check).
 """
 
-from simbench.generate.config import (DVS_PRESETS, SPLIT_NAMES, GenerateConfig, format_speed, make_config,
-                                      parse_resolution, speed_dirname)
+from simbench.generate.config import (
+                                      DVS_PRESETS,
+                                      SPLIT_NAMES,
+                                      GenerateConfig,
+                                      format_speed,
+                                      make_config,
+                                      parse_resolution,
+                                      speed_dirname,
+)
 from simbench.generate.dataset import generate_dataset
 from simbench.generate.plan import SequenceJob, plan_jobs, sequence_seeds
 

@@ -20,7 +20,6 @@ from simbench.generate.devices import assign_device
 from simbench.generate.pipeline import run_job
 from simbench.generate.plan import SequenceJob
 
-
 #: seconds between two checks of a pool worker's parent (a worker outlives a killed parent by at most this)
 PARENT_POLL_S = 0.5
 

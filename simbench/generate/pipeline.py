@@ -24,9 +24,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from chronofuse.io import BBOX_DTYPE, CHUNK_EVENTS, EVENT_DTYPE, EventsWriter, save_labels
 from chronofuse.classes import SYNTHETIC_CLASSES
 from chronofuse.fileio import atomic_write_json
+from chronofuse.io import BBOX_DTYPE, CHUNK_EVENTS, EVENT_DTYPE, EventsWriter, save_labels
 from simbench.generate.frames import FramesWriter, frame_times
 from simbench.generate.plan import SequenceJob
 from simbench.generate.timers import StageTimers

@@ -17,15 +17,25 @@ import torch
 from tqdm import tqdm
 
 from chronofuse.baselines import KalmanConfig, extrapolate
+from chronofuse.classes import SYNTHETIC_CLASSES
 from chronofuse.data import step_times
 from chronofuse.datasets import find_sequences, load_sequence
 from chronofuse.datasets.simbench import sequence_label_times
-from chronofuse.eval import (EvalConfig, Matches, class_ids_of, coco_datasets_of, coco_matches, evaluate_streaming,
-                             make_pairs, targeted_inputs, targeted_sap, tune_kalman)
+from chronofuse.eval import (
+    EvalConfig,
+    Matches,
+    class_ids_of,
+    coco_datasets_of,
+    coco_matches,
+    evaluate_streaming,
+    make_pairs,
+    targeted_inputs,
+    targeted_sap,
+    tune_kalman,
+)
+from chronofuse.fileio import atomic_write_bytes
 from chronofuse.inference import predict_sequence
 from chronofuse.io import BBOX_DTYPE
-from chronofuse.classes import SYNTHETIC_CLASSES
-from chronofuse.fileio import atomic_write_bytes
 from simbench.generate.config import speed_dirname
 
 CLASS_NAMES = SYNTHETIC_CLASSES

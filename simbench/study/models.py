@@ -22,13 +22,13 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
+from chronofuse.checkpoint import read_checkpoint, save_checkpoint
 from chronofuse.classes import NUM_SYNTHETIC_CLASSES
 from chronofuse.data import DataConfig
-from chronofuse.units import ms_to_us
 from chronofuse.inference import load_checkpoint
 from chronofuse.runconfig import TrainConfig
 from chronofuse.train import read_log, train
-from chronofuse.checkpoint import read_checkpoint, save_checkpoint
+from chronofuse.units import ms_to_us
 from simbench.generate.config import format_speed
 from simbench.study.presets import StudyPreset
 

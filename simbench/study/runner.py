@@ -44,8 +44,7 @@ from simbench.study import evaluate as E
 from simbench.study.datasets import ensure_dataset
 from simbench.study.models import MODELS, ModelSpec, export_slim, load_model, sha256, train_all, worker_init
 from simbench.study.presets import StudyPreset
-from simbench.study.report import (latency_loss, plot_curves, plot_recovery, plot_speed_curve, recovery,
-                                   table_md)
+from simbench.study.report import latency_loss, plot_curves, plot_recovery, plot_speed_curve, recovery, table_md
 from simbench.study.stats import intervals, ratio_ci, recovery_ci
 
 #: the shipped checkpoints (package data of a wheel, results/robustness/checkpoints in a checkout)
