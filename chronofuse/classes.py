@@ -7,7 +7,7 @@ the default model head; every class list, id lookup and class count derives from
 
 from __future__ import annotations
 
-__all__ = ["NUM_SYNTHETIC_CLASSES", "SYNTHETIC_CLASSES", "SYNTHETIC_CLASS_IDS"]
+__all__ = ["NUM_SYNTHETIC_CLASSES", "SYNTHETIC_CLASSES", "SYNTHETIC_CLASS_IDS", "synthetic_class_map"]
 
 #: class_id → name
 SYNTHETIC_CLASSES: tuple[str, ...] = ("drone", "bird", "insect")
@@ -15,3 +15,8 @@ SYNTHETIC_CLASSES: tuple[str, ...] = ("drone", "bird", "insect")
 SYNTHETIC_CLASS_IDS: dict[str, int] = {name: i for i, name in enumerate(SYNTHETIC_CLASSES)}
 #: number of synthetic classes (the default `num_classes` of a model)
 NUM_SYNTHETIC_CLASSES: int = len(SYNTHETIC_CLASSES)
+
+
+def synthetic_class_map() -> dict[str, str]:
+    """``{"0": "drone", …}``: the ``class_map`` of a dataset.json (JSON keys are strings)."""
+    return {str(i): name for i, name in enumerate(SYNTHETIC_CLASSES)}

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from chronofuse.datasets.simbench import CLASS_NAMES, find_sequences
+from chronofuse.classes import SYNTHETIC_CLASSES
+from chronofuse.datasets.simbench import find_sequences
 from chronofuse.errors import InputError
 from chronofuse.io import EventsReader, load_labels
 from chronofuse.units import DEFAULT_PERIOD_US
@@ -78,7 +79,7 @@ def sequence_stats(seq: Path, horizon_us: int = DEFAULT_PERIOD_US) -> dict[str, 
         n = r.num_events
         duration = int(meta.get("duration_us", r.duration_us))
     labels = load_labels(seq / "labels.npy")
-    names = meta.get("class_names", CLASS_NAMES)
+    names = meta.get("class_names", list(SYNTHETIC_CLASSES))
     ids, cnt = np.unique(labels["class_id"], return_counts=True)
     per_class = {(names[int(i)] if int(i) < len(names) else str(int(i))): int(c) for i, c in zip(ids, cnt)}
     return {"duration_us": duration, "events": int(n), "boxes_per_class": per_class, "speeds": track_speeds(labels),

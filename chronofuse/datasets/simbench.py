@@ -14,10 +14,8 @@ from chronofuse.errors import InputError
 from chronofuse.io import EventsReader, load_labels
 from chronofuse.units import label_grid
 
-__all__ = ["CLASS_NAMES", "find_sequences", "open_sequence", "sequence_label_times"]
+__all__ = ["find_sequences", "open_sequence", "sequence_label_times"]
 
-#: synthetic class map (docs/CONTRACTS.md "Labels")
-CLASS_NAMES = list(SYNTHETIC_CLASSES)
 
 
 def open_sequence(path: Path) -> Sequence:
@@ -37,7 +35,8 @@ def open_sequence(path: Path) -> Sequence:
     duration = int(meta.get("duration_us", reader.duration_us))
     hz = meta.get("label_hz")
     return Sequence(name=path.name, height=reader.height, width=reader.width, duration_us=duration, labels=labels,
-                    reader=reader.read, meta=meta, class_names=list(meta.get("class_names", CLASS_NAMES)), path=path,
+                    reader=reader.read, meta=meta, path=path,
+                    class_names=list(meta.get("class_names", SYNTHETIC_CLASSES)),
                     closer=reader.close, label_times=label_grid(duration, float(hz)) if hz else None)
 
 

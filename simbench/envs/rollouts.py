@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from chronofuse.classes import SYNTHETIC_CLASSES, synthetic_class_map
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_write_json
 from chronofuse.io import EventsWriter, save_labels
@@ -170,7 +171,7 @@ def _rollout_meta(config: RolloutConfig, job: dict[str, Any], src_meta: dict, in
                   stride_us: int, n_events: int, lab: np.ndarray, st: np.ndarray) -> dict[str, Any]:
     """``meta.json`` of a rollout sequence: the source's meta, the job, DVS, counts and the episode's outcome."""
     from simbench.events import DVSConfig
-    from simbench.generate.pipeline import CLASS_NAMES, generator_record
+    from simbench.generate.pipeline import generator_record
 
     c = config
     meta = dict(src_meta)
@@ -178,7 +179,7 @@ def _rollout_meta(config: RolloutConfig, job: dict[str, Any], src_meta: dict, in
     meta.update({
         "sequence": job["name"], "split": job["split"], "speed": job["speed"], "speed_name": job["speed_name"],
         "duration_us": duration, "label_hz": 1e6 / stride_us, "width": c.width, "height": c.height,
-        "class_names": CLASS_NAMES,
+        "class_names": list(SYNTHETIC_CLASSES),
         "seeds": {"dataset": c.seed, "index": job["index"], "scene": job["seeds"]["scene"],
                   "dvs": job["seeds"]["dvs"], "source": src_seeds},
         "dvs": {"preset": c.dvs, **dataclasses.asdict(DVSConfig.preset(c.dvs))},
@@ -250,7 +251,7 @@ def run_rollout_job(config: RolloutConfig, job: dict[str, Any], out_root: str) -
 
 def _record(config: RolloutConfig, jobs: list[dict], complete: bool, out: Path) -> dict[str, Any]:
     from simbench.generate.dataset import dataset_stats, git_commit
-    from simbench.generate.pipeline import CLASS_NAMES, generator_record
+    from simbench.generate.pipeline import generator_record
     from simbench.generate.plan import SequenceJob
 
     seqs: dict[str, dict] = {}
@@ -280,7 +281,7 @@ def _record(config: RolloutConfig, jobs: list[dict], complete: bool, out: Path) 
             "seeds": {"dataset": config.seed, "sequences": {n: v["seeds"] for n, v in seqs.items()},
                       "derivation": "numpy SeedSequence(entropy=seed, spawn_key=(index, stream)); stream 0 scene, "
                                     "1 DVS and exploration noise, split permutation spawn_key=(2,)"},
-            "splits": splits, "class_map": {str(i): n for i, n in enumerate(CLASS_NAMES)},
+            "splits": splits, "class_map": synthetic_class_map(),
             "states": "every sequence has states.npy (simbench.envs.rollouts.STATE_DTYPE, docs/CONTRACTS.md)",
             "complete": complete, "stats": stats}
 

@@ -21,13 +21,14 @@ import time
 from pathlib import Path
 from typing import Any, Iterator
 
+from chronofuse.classes import synthetic_class_map
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_write_json
 from simbench.generate.backends import run_pool, run_ray, run_serial
 from simbench.generate.config import SPLIT_NAMES, GenerateConfig
 from simbench.generate.devices import gpu_device_ids
 from simbench.generate.diskspace import check_free_space, estimate_bytes
-from simbench.generate.pipeline import CLASS_NAMES, GENERATION, TMP_PREFIX, generator_record, is_complete
+from simbench.generate.pipeline import GENERATION, TMP_PREFIX, generator_record, is_complete
 from simbench.generate.plan import SequenceJob, plan_jobs
 
 DATASET_JSON = "dataset.json"
@@ -199,7 +200,7 @@ def dataset_record(config: GenerateConfig, jobs: list[SequenceJob], complete: bo
                   "derivation": "numpy SeedSequence(entropy=seed, spawn_key=(index, stream)); "
                                 "stream 0 scene, 1 DVS, split permutation spawn_key=(2,)"},
         "splits": splits,
-        "class_map": {str(i): n for i, n in enumerate(CLASS_NAMES)},
+        "class_map": synthetic_class_map(),
         "complete": complete,
         "stats": stats,
     }

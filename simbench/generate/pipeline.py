@@ -37,8 +37,11 @@ SEQUENCE_FILES = ("events.h5", "labels.npy", "meta.json")
 FLUSH_EVENTS = CHUNK_EVENTS
 #: prefix of in-progress sequence folders
 TMP_PREFIX = ".tmp-"
-#: class id -> name (docs/CONTRACTS.md "Labels"), as written to dataset.json
-CLASS_NAMES = list(SYNTHETIC_CLASSES)
+
+
+def _class_name(class_id: int) -> str:
+    """A class id's name (`chronofuse.classes`), or the id itself when outside the map."""
+    return SYNTHETIC_CLASSES[class_id] if class_id < len(SYNTHETIC_CLASSES) else str(class_id)
 
 
 def canonical_boxes(parts: list[np.ndarray]) -> np.ndarray:
@@ -265,7 +268,7 @@ def _sequence_meta(job: SequenceJob, src_meta: dict, sampling_stats: dict, dvs: 
         "label_hz": float(c["label_hz"]),
         "width": int(c["width"]),
         "height": int(c["height"]),
-        "class_names": CLASS_NAMES,
+        "class_names": list(SYNTHETIC_CLASSES),
         "seeds": {"dataset": int(c["seed"]), "index": job.index, "scene": job.scene_seed, "dvs": job.dvs_seed,
                   "source": src_seeds},
         "dvs": {"preset": c["dvs"], **dataclasses.asdict(dvs)},
@@ -275,8 +278,7 @@ def _sequence_meta(job: SequenceJob, src_meta: dict, sampling_stats: dict, dvs: 
         "counts": {"events": n_events, "events_on": n_on, "events_off": n_events - n_on, "boxes": int(lab.size),
                    "label_times": int(plan.label_t.size), "renders": renders,
                    "frames": int(plan.is_frame.sum()) if c["frames"] else 0,
-                   "boxes_per_class": {CLASS_NAMES[int(k)] if int(k) < len(CLASS_NAMES) else str(int(k)): int(n)
-                                       for k, n in zip(classes, per_class)}},
+                   "boxes_per_class": {_class_name(int(k)): int(n) for k, n in zip(classes, per_class)}},
         "generator": {**generator_record(), "source": src_gen},
     })
     return meta
