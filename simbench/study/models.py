@@ -182,9 +182,18 @@ def train_all(preset: StudyPreset, train_dir: Path, runs_dir: Path, progress: bo
 
 
 def export_slim(src: Path, dst: Path) -> Path:
-    """Write a shipped checkpoint: fp16 weights + config (no optimizer, RNG or sampler state)."""
+    """Write a shipped checkpoint: fp16 weights + config (no optimizer, RNG or sampler state). The config's
+    ``data_dir`` and ``init`` keep only their last path component (the dataset folder, the initialising run's
+    ``name/file``): a shipped file names no machine's folders."""
     ck = read_checkpoint(src)
     slim = {k: ck[k] for k in ("step", "train_config", "model_info", "versions") if k in ck}
+    if isinstance(slim.get("train_config"), dict):
+        tc = dict(slim["train_config"])
+        if tc.get("data_dir"):
+            tc["data_dir"] = Path(tc["data_dir"]).name
+        if tc.get("init"):
+            tc["init"] = Path(tc["init"]).parent.name + "/" + Path(tc["init"]).name
+        slim["train_config"] = tc
     slim["model"] = {k: (v.half() if v.is_floating_point() else v) for k, v in ck["model"].items()}
     slim["world_size"] = ck.get("world_size", 1)
     slim["slim"] = True
