@@ -26,8 +26,9 @@ from typing import Callable
 import torch
 
 from chronofuse.models import build_model, count_parameters
+from chronofuse.units import DEFAULT_PERIOD_US
 
-HORIZON_MS = 33.333
+HORIZON_MS = DEFAULT_PERIOD_US / 1000
 
 
 def make_input(height: int, width: int, seed: int = 0, density: float = 0.05) -> torch.Tensor:

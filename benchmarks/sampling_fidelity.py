@@ -35,11 +35,12 @@ import numpy as np
 import simbench.gl  # noqa: F401  (sets the GL backend, default egl, before anything imports mujoco)
 from chronofuse.io import EVENT_DTYPE
 from chronofuse.representations import stacked_histogram
+from chronofuse.units import DEFAULT_PERIOD_US
 from simbench.events import DVSConfig, EventSimulator
 from simbench.sequence import SequenceSource
 
 REF = 0.25
-WIN_US = 33_333
+WIN_US = DEFAULT_PERIOD_US
 MATCH_US = 5_000
 
 
