@@ -3,7 +3,7 @@ of a static rig built on it.
 
 Every test is conservative (it may keep a geom that draws nothing, never drops one that draws a pixel): geoms are
 bounded by their bounding spheres projected as cubes and widened by `simbench.render.CULL_MARGIN_PX`; depths carry
-a depth-buffer margin. `tests/test_render.py` checks that culled renders and labels equal full ones.
+a depth-buffer margin. `tests/simbench/test_render.py` checks that culled renders and labels equal full ones.
 """
 
 from __future__ import annotations
@@ -117,7 +117,7 @@ class IncrementalFrames:
     rectangles rendered alone (`FrameRenderer.rgb_region`: an off-axis frustum through the rectangle, drawing only
     the geoms that reach it), its luminance updated there — a function of the state alone, whatever was rendered
     before. A rectangle rendered alone equals the same pixels of a full render up to the rasteriser's rounding
-    (`tests/test_render.py` bounds it)."""
+    (`tests/simbench/test_render.py` bounds it)."""
 
     def __init__(self, scene: SceneAssembly, width: int, height: int):
         self.scene, self.width, self.height = scene, width, height

@@ -3,7 +3,7 @@ unoccluded pixels, visible fraction, truncation and the keep decision (definitio
 position and velocity in the camera and world frames.
 
 Pixel counts come from segmentation renders of the full scene, of the scene without scenery and of an object alone.
-Exact shortcuts (`shortcuts=True`; the same numbers as rendering everything, `tests/test_render.py`): an object
+Exact shortcuts (`shortcuts=True`; the same numbers as rendering everything, `tests/simbench/test_render.py`): an object
 whose bounding-sphere rectangle misses the image has no pixels (no render at all when none is in view); the
 full-scene render draws only the geoms that can reach some object's rectangle; the scenery-free render is needed
 only for objects whose rectangle some scenery geom reaches (or that a plane could hide), since elsewhere it shows

@@ -113,7 +113,7 @@ class FrameRenderer:
     ``geom_xpos``) lies entirely outside the view frustum widened by `CULL_MARGIN_PX` are left out of the scene
     (planes never are). Such a geom produces no fragment, every geom sets its own GL state and transparent geoms
     keep their relative (stable-sorted) order, so the image is byte-identical to the unculled render
-    (`tests/test_render.py` checks it); llvmpipe's cost is mostly per triangle, so this saves the geometry work
+    (`tests/simbench/test_render.py` checks it); llvmpipe's cost is mostly per triangle, so this saves the geometry work
     of the scenery and objects out of view. Segmentation renders can be restricted further to a pixel region
     (`keep`), for callers that only read pixels inside it.
     """
@@ -232,7 +232,7 @@ class FrameRenderer:
         rectangle (an off-axis frustum through its pixel edges) and drawn into a viewport of its size, so only its
         pixels are cleared, shaded and read back. Same image as the rectangle cut out of a full render up to the
         rasteriser's rounding (pixel centres are computed from another viewport origin): at most a few levels of
-        8 bits at a few edge pixels (`tests/test_render.py` bounds it). `keep` as in `rgb`."""
+        8 bits at a few edge pixels (`tests/simbench/test_render.py` bounds it). `keep` as in `rgb`."""
         u0, v0, u1, v1 = (int(x) for x in region)
         if not (0 <= u0 < u1 <= self.width and 0 <= v0 < v1 <= self.height):
             raise ValueError(f"region {region} is not a non-empty rectangle inside {self.width}x{self.height}")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 
 def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -27,6 +26,10 @@ def associate(a_xywh: np.ndarray, a_cls: np.ndarray, b_xywh: np.ndarray, b_cls: 
     """
     if len(a_xywh) == 0 or len(b_xywh) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    # imported here, not at module level: scipy.optimize is the costliest import of `chronofuse.baselines`, which
+    # every simbench environment imports (its scoring), while only a tracker's association step needs it
+    from scipy.optimize import linear_sum_assignment
+
     iou = iou_matrix(a_xywh, b_xywh)
     ok = (np.asarray(a_cls)[:, None] == np.asarray(b_cls)[None, :]) & (iou >= iou_threshold) & (iou > 0)
     cost = np.where(ok, 1.0 - iou, 1e6)

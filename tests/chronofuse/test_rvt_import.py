@@ -23,7 +23,9 @@ from chronofuse.errors import InputError
 from chronofuse.inference import load_checkpoint, predict_sequence
 from chronofuse.models import build_model, from_rvt_state_dict, read_rvt_checkpoint, rvt_import, to_rvt_state_dict
 
-FIXTURE = Path(__file__).resolve().parent / "fixtures" / "rvt"
+from paths import FIXTURES
+
+FIXTURE = FIXTURES / "rvt"
 REDUCED = {"embed_dim": 8, "dim_head": 4}          # the fixture's width (make_fixture.py)
 TOL = 1e-4                                          # relative; measured ≈ 7e-6
 
@@ -293,17 +295,15 @@ def test_latency_accepts_partition_split(toy, tmp_path, capsys):
     assert json.loads(out.read_text())["partition_split_32"] == 1
 
 
-def test_eval_on_rvt_preprocessed_layout(tmp_path, capsys):
+def test_eval_on_rvt_preprocessed_layout(tmp_path, tiny_sequence, capsys):
     """`eval --format rvt`: RVT's stored histograms are the model's input (the layout has no events)."""
-    from fakes import write_tiny_sequence
-
     from chronofuse.data.config import DataConfig
     from chronofuse.data.windows import SequenceSteps
     from simbench.cli import main as simbench_main
 
     src = tmp_path / "ds"
-    write_tiny_sequence(src / "speed_1x" / "test" / "seq_0000", seed=5, n_events=4000, duration_us=600_000,
-                        label_hz=60.0)
+    tiny_sequence(src / "speed_1x" / "test" / "seq_0000", seed=5, n_events=4000, duration_us=600_000,
+                  label_hz=60.0)
     rvt_root = tmp_path / "rvt"
     assert simbench_main(["export", str(src), str(rvt_root), "--format", "rvt"]) == 0
     ckpt = tmp_path / "red.pt"

@@ -148,6 +148,7 @@ def test_dataset_sequence(tmp_path):
     env.close()
 
 
+@pytest.mark.timeout(1200)
 def test_make_in_fresh_process_without_importing_simbench():
     code = (
         "import sys, gymnasium as gym\n"
@@ -159,7 +160,9 @@ def test_make_in_fresh_process_without_importing_simbench():
         "assert gym.spec('simbench/Intercept-v0').entry_point == 'simbench.envs.intercept:InterceptEnv'\n"
         "assert gym.spec('simbench/StreamingDetectionWallClock-v0').nondeterministic\n"
         "print('ok')\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    # a hang guard, not a speed target: a fresh interpreter imports gymnasium, mujoco, numba and scipy, which takes
+    # minutes on a loaded machine
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "ok"
 

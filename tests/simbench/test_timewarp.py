@@ -9,7 +9,6 @@ import h5py
 import hdf5plugin  # noqa: F401
 import numpy as np
 import pytest
-from fakes import write_tiny_sequence
 
 from chronofuse.datasets import load_sequence
 from chronofuse.errors import InputError
@@ -31,10 +30,10 @@ def test_warp_times_exact():
     assert warp_duration(1_000_000, Fraction(2)) == 500_000
 
 
-def test_timewarp_dataset_root(tmp_path):
+def test_timewarp_dataset_root(tmp_path, tiny_sequence):
     root = tmp_path / "ds"
-    ev1, lab1 = write_tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=1, frames=True)
-    ev2, lab2 = write_tiny_sequence(root / "speed_1x" / "test" / "seq_0001", seed=2)
+    ev1, lab1 = tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=1, frames=True)
+    ev2, lab2 = tiny_sequence(root / "speed_1x" / "test" / "seq_0001", seed=2)
     (root / "dataset.json").write_text(json.dumps({"format": "simbench", "config": {"seed": 0}}))
     out = tmp_path / "warped"
     res = timewarp(root, out, "2.5")
@@ -71,8 +70,8 @@ def test_timewarp_dataset_root(tmp_path):
     assert json.loads((out / "dataset.json").read_text())["timewarp"]["speed"] == 2.5
 
 
-def test_timewarp_single_sequence_cli(tmp_path, capsys):
-    ev, lab = write_tiny_sequence(tmp_path / "seq", seed=3)
+def test_timewarp_single_sequence_cli(tmp_path, tiny_sequence, capsys):
+    ev, lab = tiny_sequence(tmp_path / "seq", seed=3)
     assert main(["timewarp", str(tmp_path / "seq"), str(tmp_path / "out"), "--speed", "4"]) == 0
     got = read_events(tmp_path / "out" / "events.h5")
     assert np.array_equal(got["t"], ev["t"] // 4)
@@ -84,8 +83,8 @@ def test_timewarp_single_sequence_cli(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("k", ["0", "-1", "abc", "nan"])
-def test_timewarp_bad_speed(tmp_path, k, capsys):
-    write_tiny_sequence(tmp_path / "seq", n_events=10)
+def test_timewarp_bad_speed(tmp_path, tiny_sequence, k, capsys):
+    tiny_sequence(tmp_path / "seq", n_events=10)
     assert main(["timewarp", str(tmp_path / "seq"), str(tmp_path / "out"), "--speed", k]) == 2
     assert not (tmp_path / "out").exists()
     err = capsys.readouterr().err.strip().splitlines()

@@ -10,13 +10,14 @@ import h5py
 import hdf5plugin
 import numpy as np
 import pytest
-import released_layouts
 
 from chronofuse.cli import main as cli_main
 from chronofuse.datasets import find_sequences, load_sequence
 from chronofuse.datasets.check import check_dataset
 from chronofuse.errors import InputError
 from chronofuse.io import BBOX_DTYPE, EVENT_DTYPE
+
+import released_layouts
 
 H, W = 720, 1280
 

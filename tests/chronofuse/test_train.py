@@ -25,7 +25,7 @@ from chronofuse.runconfig import TrainConfig, scaled_lr
 from chronofuse.train import COLUMNS, read_log, train
 from chronofuse.train.optim import build_optimizer, build_scheduler
 
-REPO = Path(__file__).resolve().parents[1]
+from paths import REPO
 
 
 @pytest.fixture(scope="module")

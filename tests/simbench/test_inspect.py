@@ -5,7 +5,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from fakes import write_tiny_sequence
 
 from chronofuse.io import BBOX_DTYPE
 from simbench.cli import main
@@ -23,11 +22,11 @@ def test_track_speeds_exact():
     assert np.allclose(s, sorted([50.0, 40.0, 50.0]))
 
 
-def test_inspect_summary(tmp_path, capsys):
+def test_inspect_summary(tmp_path, tiny_sequence, capsys):
     root = tmp_path / "ds"
-    write_tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=1, n_events=3000, duration_us=1_000_000)
-    write_tiny_sequence(root / "speed_1x" / "train" / "seq_0001", seed=2, n_events=1000, duration_us=1_000_000)
-    write_tiny_sequence(root / "speed_2x" / "val" / "seq_0002", seed=3, n_events=500, duration_us=500_000)
+    tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=1, n_events=3000, duration_us=1_000_000)
+    tiny_sequence(root / "speed_1x" / "train" / "seq_0001", seed=2, n_events=1000, duration_us=1_000_000)
+    tiny_sequence(root / "speed_2x" / "val" / "seq_0002", seed=3, n_events=500, duration_us=500_000)
     s = dataset_summary(root)
     assert list(s) == ["speed_1x/train", "speed_2x/val"]
     a = s["speed_1x/train"]
@@ -43,8 +42,8 @@ def test_inspect_summary(tmp_path, capsys):
     assert main(["inspect", str(tmp_path / "missing")]) == 2
 
 
-def test_preview_writes_video(tmp_path, capsys):
-    write_tiny_sequence(tmp_path / "seq", n_events=3000, duration_us=500_000)
+def test_preview_writes_video(tmp_path, tiny_sequence, capsys):
+    tiny_sequence(tmp_path / "seq", n_events=3000, duration_us=500_000)
     out = tmp_path / "p.mp4"
     assert main(["preview", str(tmp_path / "seq"), "--out", str(out), "--fps", "20"]) == 0
     cap = cv2.VideoCapture(str(out))
@@ -56,7 +55,7 @@ def test_preview_writes_video(tmp_path, capsys):
     capsys.readouterr()
 
 
-def test_box_side_and_shift_per_horizon(tmp_path, capsys):
+def test_box_side_and_shift_per_horizon(tmp_path, tiny_sequence, capsys):
     from simbench.inspect import shift_ratios
     b = np.zeros(4, BBOX_DTYPE)
     b["t"] = [0, 33333, 0, 66666]
@@ -67,7 +66,7 @@ def test_box_side_and_shift_per_horizon(tmp_path, capsys):
     b["h"] = [4, 4, 5, 5]
     assert np.allclose(np.sort(shift_ratios(b, 33333)), [0.2, 0.5])
     root = tmp_path / "ds"
-    write_tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=1, n_events=3000, duration_us=1_000_000)
+    tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=1, n_events=3000, duration_us=1_000_000)
     s = dataset_summary(root)["speed_1x/train"]
     from chronofuse.io import load_labels
     lab = load_labels(root / "speed_1x" / "train" / "seq_0000" / "labels.npy")

@@ -1,8 +1,8 @@
-"""Writers for the real datasets' folder layouts *as released* (used by tests/test_datasets_released.py).
+"""Writers for the real datasets' folder layouts *as released* (used by tests/chronofuse/test_datasets_released.py).
 
 Each writer follows a public source, named in its docstring; tests write these into ``tmp_path``. The one binary
-fixture that cannot be written here is the ECF-compressed Prophesee HDF5 file (``fixtures/fred_events.hdf5``,
-made by ``fixtures/make_prophesee_hdf5.py`` with Prophesee's own codec); its events are `ecf_fixture_events`.
+fixture that cannot be written here is the ECF-compressed Prophesee HDF5 file (``tests/fixtures/fred_events.hdf5``,
+made by ``tests/fixtures/make_prophesee_hdf5.py`` with Prophesee's own codec); its events are `ecf_fixture_events`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-FIXTURES = Path(__file__).resolve().parent / "fixtures"
+from paths import FIXTURES
+
 ECF_FIXTURE = FIXTURES / "fred_events.hdf5"
 #: CD events per HDF5 chunk in Metavision's HDF5EventFileWriter (openeb hdf5_event_file_writer.cpp, kChunkSize)
 PSEE_CHUNK = 16384

@@ -6,7 +6,6 @@ import h5py
 import hdf5plugin  # noqa: F401
 import numpy as np
 import pytest
-from fakes import write_tiny_sequence
 
 from chronofuse.io import BBOX_DTYPE
 from simbench.cli import main
@@ -47,11 +46,11 @@ def test_crop_to_fov():
     assert c["x"][1] == 60 and c["w"][1] == 3 and c["h"][1] == 7
 
 
-def test_export_round_trip(tmp_path, capsys):
+def test_export_round_trip(tmp_path, tiny_sequence, capsys):
     root = tmp_path / "ds"
-    ev, lab = write_tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=5, n_events=4000,
-                                  duration_us=600_000, label_hz=60.0)
-    write_tiny_sequence(root / "speed_1x" / "val" / "seq_0001", seed=6, n_events=500, duration_us=300_000)
+    ev, lab = tiny_sequence(root / "speed_1x" / "train" / "seq_0000", seed=5, n_events=4000,
+                            duration_us=600_000, label_hz=60.0)
+    tiny_sequence(root / "speed_1x" / "val" / "seq_0001", seed=6, n_events=500, duration_us=300_000)
     out = tmp_path / "rvt"
     assert main(["export", str(root), str(out), "--format", "rvt"]) == 0
     capsys.readouterr()
@@ -81,12 +80,12 @@ def test_export_round_trip(tmp_path, capsys):
     assert main(["export", str(root), str(out), "--format", "rvt"]) == 2
 
 
-def test_export_bad_input(tmp_path, capsys):
+def test_export_bad_input(tmp_path, tiny_sequence, capsys):
     assert main(["export", str(tmp_path / "none"), str(tmp_path / "o"), "--format", "rvt"]) == 2
     with pytest.raises(SystemExit) as e:
         main(["export", str(tmp_path), str(tmp_path / "o"), "--format", "nope"])
     assert e.value.code == 2
-    write_tiny_sequence(tmp_path / "s", n_events=10)
+    tiny_sequence(tmp_path / "s", n_events=10)
     with pytest.raises(ValueError):
         export_rvt(tmp_path / "s", tmp_path / "o2", label_period_ms=70)
     capsys.readouterr()

@@ -1,17 +1,15 @@
-"""`simbench generate` orchestration with a test-only source (tests/fakes.py): layout, seeds, splits,
+"""`simbench generate` orchestration with a test-only source (tests/helpers/fakes.py): layout, seeds, splits,
 resume after SIGKILL with byte equality, worker-count determinism, bad arguments, disk-space check.
 
-The real MuJoCo pipeline is exercised in tests/test_generate_real.py.
+The real MuJoCo pipeline is exercised in tests/simbench/test_generate_real.py.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import h5py
@@ -26,15 +24,9 @@ from simbench.cli import main
 from simbench.generate import generate_dataset, make_config, plan_jobs, sequence_seeds
 from simbench.generate.plan import assign_splits, split_counts
 
-FAKE = "fakes:fake_source"
-TESTS = Path(__file__).resolve().parent
-
-
-def tiny(**kw):
-    args = dict(scene="mixed", speeds=[1, 1.5], sequences=3, duration_s=0.2, splits=[0.34, 0.33, 0.33],
-                resolution="40x32", seed=7, dvs="noisy")
-    args.update(kw)
-    return make_config(**args)
+from fakes import FAKE
+from fakes import tiny_config as tiny
+from procs import SIGINT_DEFAULT, children, kill_and_assert_workers_exit, wait_while_running
 
 
 def seq_files(root: Path) -> dict[str, bytes]:
@@ -104,6 +96,13 @@ def test_layout(tmp_path):
     assert a["x"][0] == b["x"][0] and a["x"][5] != b["x"][5]
 
 
+def _generate_script(cfg: dict, out: Path, source: str, workers: int = 1) -> str:
+    """A child's script: `generate_dataset` of ``tiny_config(**cfg)`` into `out` with the named fake source."""
+    return (f"{SIGINT_DEFAULT}from fakes import tiny_config; from simbench.generate import generate_dataset; "
+            f"generate_dataset(tiny_config(**{cfg!r}), {str(out)!r}, workers={workers}, "
+            f"source_factory={source!r}, progress=False)")
+
+
 def _sequences_done(out: Path) -> int:
     """Finished sequences under `out` while a generator writes there (0 while a folder is renamed mid-walk)."""
     try:
@@ -112,30 +111,16 @@ def _sequences_done(out: Path) -> int:
         return 0
 
 
-def test_resume_after_sigkill_is_byte_identical(tmp_path):
+def test_resume_after_sigkill_is_byte_identical(tmp_path, python_process):
     cfg = dict(speeds=[1, 2], sequences=3, duration_s=0.4)
     ref = tmp_path / "ref"
     generate_dataset(tiny(**cfg), ref, source_factory=FAKE, progress=False)
     out = tmp_path / "killed"
-    # SIGINT → KeyboardInterrupt even when the test runner was started with SIGINT ignored (a background job)
-    script = (f"import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-              f"sys.path.insert(0, {str(TESTS)!r}); import test_generate as T; "
-              f"from simbench.generate import generate_dataset; "
-              f"generate_dataset(T.tiny(**{cfg!r}), {str(out)!r}, "
-              f"source_factory='fakes:slow_fake_source', progress=False)")
-    proc = subprocess.Popen([sys.executable, "-c", script], cwd=TESTS)
-    try:
-        deadline = time.time() + 180  # a loaded machine (nice 19 next to a training run) is slow to get there
-        while time.time() < deadline and proc.poll() is None:
-            if _sequences_done(out) >= 2:
-                break
-            time.sleep(0.02)
-        assert proc.poll() is None, "generator finished before it could be killed"
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    proc = python_process(_generate_script(cfg, out, "fakes:slow_fake_source"))
+    # a loaded machine (nice 19 next to a training run) is slow to get there
+    wait_while_running(proc, lambda: _sequences_done(out) >= 2, timeout_s=180, interval_s=0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
     done = find_sequences(out)
     assert 2 <= len(done) < 6
     partial = list(out.rglob(".tmp-*"))
@@ -262,30 +247,15 @@ def test_events_readable_via_reader(tmp_path):
     assert set(np.unique(ev["p"]).tolist()) <= {0, 1} and ev["x"].max() < 40 and ev["y"].max() < 32
 
 
-def test_sigint_keeps_complete_and_cleans_partial(tmp_path):
+def test_sigint_keeps_complete_and_cleans_partial(tmp_path, python_process):
     out = tmp_path / "ds"
     cfg = dict(speeds=[1], sequences=3, duration_s=0.4)
     # the blocking source completes seq 0 and then waits inside seq 1 until interrupted: no race under load
-    # SIGINT → KeyboardInterrupt even when the test runner was started with SIGINT ignored (a background job)
-    script = (f"import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-              f"sys.path.insert(0, {str(TESTS)!r}); import test_generate as T; "
-              f"from simbench.generate import generate_dataset; "
-              f"generate_dataset(T.tiny(**{cfg!r}), {str(out)!r}, "
-              f"source_factory='fakes:blocking_fake_source', progress=False)")
-    proc = subprocess.Popen([sys.executable, "-c", script], cwd=TESTS, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline and proc.poll() is None:
-            if out.exists() and find_sequences(out) and list(out.rglob(".tmp-*")):
-                break  # one complete, the next in progress
-            time.sleep(0.05)
-        assert proc.poll() is None, "generator exited before it could be interrupted"
-        assert len(find_sequences(out)) == 1
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(30) != 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    proc = python_process(_generate_script(cfg, out, "fakes:blocking_fake_source"), stderr=subprocess.DEVNULL)
+    wait_while_running(proc, lambda: _sequences_done(out) >= 1 and bool(list(out.rglob(".tmp-*"))), timeout_s=120)
+    assert len(find_sequences(out)) == 1  # one complete, the next in progress
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(30) != 0
     done = find_sequences(out)
     assert len(done) == 1
     assert not list(out.rglob(".tmp-*"))  # the interrupted sequence's temporary folder was removed
@@ -293,64 +263,22 @@ def test_sigint_keeps_complete_and_cleans_partial(tmp_path):
         assert load_labels(d / "labels.npy").size > 0
 
 
-def _children(pid: int) -> set[int]:
-    """Pids of the live direct children of `pid` (Linux /proc)."""
-    out = set()
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.add(int(d.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        stat = (Path("/proc") / str(pid) / "stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_pool_workers_exit_when_parent_is_sigkilled(tmp_path):
+def test_pool_workers_exit_when_parent_is_sigkilled(tmp_path, python_process):
     """kill -9 of a `--workers 2` run: both pool workers and the resource tracker are gone within a few seconds
     (none idles on with parent pid 1, sharing the output folder with a resumed run)."""
     out = tmp_path / "ds"
     cfg = dict(speeds=[1, 2], sequences=3, duration_s=2.0)
-    # SIGINT → KeyboardInterrupt even when the test runner was started with SIGINT ignored (a background job)
-    script = (f"import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-              f"sys.path.insert(0, {str(TESTS)!r}); import test_generate as T; "
-              f"from simbench.generate import generate_dataset; "
-              f"generate_dataset(T.tiny(**{cfg!r}), {str(out)!r}, workers=2, "
-              f"source_factory='fakes:slow_fake_source', progress=False)")
-    proc = subprocess.Popen([sys.executable, "-c", script], cwd=TESTS, stderr=subprocess.DEVNULL)
+    proc = python_process(_generate_script(cfg, out, "fakes:slow_fake_source", workers=2), stderr=subprocess.DEVNULL)
     kids: set[int] = set()
-    try:
-        deadline = time.time() + 90
-        while time.time() < deadline and proc.poll() is None:
-            kids = _children(proc.pid)
-            if len(list(out.rglob(".tmp-*"))) >= 2 and len(kids) >= 3:  # 2 workers busy + resource tracker
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None, "generator finished before it could be killed"
-        assert len(kids) >= 3, kids
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(10)
-        t_kill = time.time()
-        while time.time() - t_kill < 5 and any(_alive(p) for p in kids):
-            time.sleep(0.05)
-        survivors = [p for p in kids if _alive(p)]
-        assert not survivors, f"still alive {time.time() - t_kill:.1f} s after the parent's SIGKILL: {survivors}"
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        for p in kids:
-            if _alive(p):
-                os.kill(p, signal.SIGKILL)
+
+    def busy() -> bool:  # 2 workers busy + the resource tracker
+        kids.clear()
+        kids.update(children(proc.pid))
+        return len(list(out.rglob(".tmp-*"))) >= 2 and len(kids) >= 3
+    wait_while_running(proc, busy, timeout_s=90)
+    assert len(kids) >= 3, kids
+    kill_and_assert_workers_exit(proc, kids)
     # the folder resumes cleanly afterwards
     generate_dataset(tiny(**cfg), out, workers=2, source_factory=FAKE, progress=False)
     assert not list(out.rglob(".tmp-*")) and len(find_sequences(out)) == 6

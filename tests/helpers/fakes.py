@@ -1,9 +1,14 @@
-"""Test-only helpers for the generate/timewarp/export/inspect tests (imported by those test files; not a test
-module, so pytest does not collect it; worker processes load its factories as ``"fakes:<name>"``).
+"""Test-only sources and writers for the generate/timewarp/export/inspect tests (not a test module).
 
 `FakeSource` replaces the MuJoCo renderer in orchestration tests: a bright square crossing a dark frame at a speed
 proportional to the job's speed multiplier, with exact boxes. `write_tiny_sequence` writes one sequence folder in
-the simbench layout with `chronofuse.io`.
+the simbench layout with `chronofuse.io` (tests get it as the ``tiny_sequence`` fixture of ``conftest.py``);
+`tiny_config` is the small generation config those tests share.
+
+This module is importable as ``fakes`` because pytest puts ``tests/helpers`` on ``sys.path`` (``pythonpath`` in
+pyproject.toml); pool workers inherit that path. The sources and their factories must stay module-level here:
+generation workers load them by name (``source_factory="fakes:slow_fake_source"``) and pickle jobs that refer to
+them, which a fixture or a class defined inside a test cannot be.
 """
 
 from __future__ import annotations
@@ -11,10 +16,28 @@ from __future__ import annotations
 import json
 from pathlib import Path
 from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from chronofuse.io import BBOX_DTYPE, make_events, save_labels, write_events
+
+if TYPE_CHECKING:
+    from simbench.generate import GenerateConfig
+
+#: the fast source (`FakeSource`) as a generation worker loads it
+FAKE = "fakes:fake_source"
+
+
+def tiny_config(**kw) -> GenerateConfig:
+    """A tiny generation config (2 speeds × 3 sequences of 0.2 s at 40×32); keyword arguments override
+    `simbench.generate.make_config`'s."""
+    from simbench.generate import make_config  # not at import: conftest.py imports this module for every test
+
+    args = dict(scene="mixed", speeds=[1, 1.5], sequences=3, duration_s=0.2, splits=[0.34, 0.33, 0.33],
+                resolution="40x32", seed=7, dvs="noisy")
+    args.update(kw)
+    return make_config(**args)
 
 
 class FakeSource:

@@ -1,4 +1,4 @@
-"""The real datasets as released: each test writes the layout its source publishes (tests/released_layouts.py
+"""The real datasets as released: each test writes the layout its source publishes (tests/helpers/released_layouts.py
 names the sources) and holds the loader to it.
 
 1 RVT's ds2 Gen4 files + label scaling · 2 Gen4 time clamp · 3 filter presets · 4 FRED's Prophesee HDF5 (ECF) ·
@@ -20,15 +20,16 @@ import h5py
 import hdf5plugin
 import numpy as np
 import pytest
-from released_layouts import ECF_FIXTURE, ecf_fixture_events, encode_evt3, evflying_array, write_tmp_index
 
 from chronofuse.cli import main as cli_main
 from chronofuse.datasets import find_sequences, load_sequence
 from chronofuse.errors import InputError
 from chronofuse.io import EVENT_DTYPE
 
+from paths import REPO
+from released_layouts import ECF_FIXTURE, ecf_fixture_events, encode_evt3, evflying_array, write_tmp_index
+
 H, W = 720, 1280
-ROOT = Path(__file__).resolve().parents[1]
 #: the box dtype of the Gen4 release and of RVT's labels.npz (prophesee-automotive-dataset-toolbox box_loading.py)
 GEN4_BOX_DTYPE = np.dtype([("t", "<u8"), ("x", "<f4"), ("y", "<f4"), ("w", "<f4"), ("h", "<f4"), ("class_id", "u1"),
                            ("class_confidence", "<f4"), ("track_id", "<u4")])
@@ -461,7 +462,7 @@ def test_missing_decoder_names_the_extra(tmp_path, monkeypatch, capsys, module, 
 
 
 def test_decoders_are_extras_not_requirements():
-    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    meta = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
     deps = " ".join(meta["dependencies"])
     extras = meta["optional-dependencies"]
     assert "evt3" not in deps and "expelliarmus" not in deps and "evlib" not in deps
@@ -491,7 +492,7 @@ def test_check_fred_hdf5_in_a_fresh_process(tmp_path):
     code = ("import sys; from chronofuse.cli import main; rc = main(sys.argv[1:]); "
             "print('evlib package imported' if 'polars' in sys.modules else 'core only'); raise SystemExit(rc)")
     r = subprocess.run([sys.executable, "-c", code, "datasets", "check", str(tmp_path / "FRED"), "--format", "fred"],
-                       capture_output=True, text=True, timeout=300, cwd=ROOT,
+                       capture_output=True, text=True, timeout=300, cwd=REPO,
                        env={**os.environ, "CHRONOFUSE_CACHE_DIR": str(tmp_path / "c")})
     assert r.returncode == 0, r.stderr
     assert "  events         20254" in r.stdout and r.stdout.strip().endswith("core only")

@@ -4,7 +4,6 @@ the action mapping, observation bounds of the raw envs, and the SB3 example wher
 from __future__ import annotations
 
 import runpy
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -13,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 from simbench.envs.wrappers import BoxDetectionAction, FlatObservation
 
-ROOT = Path(__file__).resolve().parents[1]
+from paths import REPO
 
 
 def _detection_env(**kw):
@@ -62,5 +61,5 @@ def test_wrapped_envs_pass_the_checker_with_float32_vectors(make):
 @pytest.mark.slow
 def test_sb3_example_runs():
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 is the optional 'rl' extra")
-    mod = runpy.run_path(str(ROOT / "examples" / "sb3_smoke.py"))
+    mod = runpy.run_path(str(REPO / "examples" / "sb3_smoke.py"))
     assert mod["main"](["--steps", "32"]) == 0

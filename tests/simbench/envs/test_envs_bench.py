@@ -4,8 +4,6 @@ checkpoint through the ModelDetector / KalmanDetector adapters, bad arguments.""
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -14,6 +12,8 @@ from pathlib import Path
 import pytest
 
 from simbench.cli import main
+
+from procs import SIGINT_DEFAULT, children, kill_and_assert_workers_exit, wait_while_running
 
 
 def test_bench_oracles_and_skip(tmp_path, capsys):
@@ -95,36 +95,21 @@ def test_worker_count_does_not_change_results_and_video(tmp_path):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_bench_workers_exit_when_parent_is_sigkilled(tmp_path):
-    from test_generate import _alive, _children
-
-    script = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
-              "from simbench.envs.bench import BenchSettings, run_tasks; "
+def test_bench_workers_exit_when_parent_is_sigkilled(python_process):
+    script = (f"{SIGINT_DEFAULT}from simbench.envs.bench import BenchSettings, run_tasks; "
               "s = BenchSettings(width=64, height=48, duration_s=8.0); "
               "run_tasks([('gt-delayed', None, 4.0, i, s) for i in range(40)], 2)")
-    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.DEVNULL)
+    proc = python_process(script, stderr=subprocess.DEVNULL)
     kids: set[int] = set()
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline and proc.poll() is None:
-            kids = _children(proc.pid)
-            if len(kids) >= 3:                       # 2 workers + the resource tracker
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None and len(kids) >= 3, kids
-        time.sleep(2.0)                              # workers inside their episodes
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(10)
-        t_kill = time.time()
-        while time.time() - t_kill < 5 and any(_alive(p) for p in kids):
-            time.sleep(0.05)
-        assert not [p for p in kids if _alive(p)]
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        for p in kids:
-            if _alive(p):
-                os.kill(p, signal.SIGKILL)
+
+    def started() -> bool:  # 2 workers + the resource tracker
+        kids.clear()
+        kids.update(children(proc.pid))
+        return len(kids) >= 3
+    wait_while_running(proc, started, timeout_s=120)
+    assert len(kids) >= 3, kids
+    time.sleep(2.0)                              # workers inside their episodes
+    kill_and_assert_workers_exit(proc, kids)
 
 
 def test_bad_checkpoint_and_wrong_resolution_are_one_line_errors(tmp_path, capsys):
