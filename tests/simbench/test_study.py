@@ -125,3 +125,20 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
                  "--data-root", str(tmp_path / "d"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "checkpoint not found" in err
+
+
+def test_quick_preset_skips_the_no_past_rows(tmp_path):
+    """The quick preset (make demo) scores every model but not the @no-past diagnostic; the full preset scores both."""
+    from pathlib import Path
+
+    from simbench.study.presets import get_preset
+    from simbench.study.runner import ROWS, _Run
+
+    def rows(name):
+        run = _Run(get_preset(name), [1.0], tmp_path, tmp_path, False, False, Path("."))
+        return {r.key for r in run.rows}
+
+    quick, full = rows("quick"), rows("full")
+    assert full == {r.key for r in ROWS} and any(k.endswith("@no-past") for k in full)
+    assert quick == {k for k in full if not k.endswith("@no-past")}
+    assert {spec.name for spec in MODELS} <= quick
