@@ -12,7 +12,8 @@ Stages, each resumable (`run_study` calls them in this order):
 5. `_score`: fixed-horizon sAP of every row of `ROWS` — every model at Δ, RVT_1x at Δ = 0 (zero-delay reference),
    RVT + constant velocity / Kalman — with 95 % sequence-bootstrap intervals (`simbench.study.stats`);
 6. `_write`: ``table.md``, ``results.json``, ``speed_curve.png`` (with interval bars), ``recovery.png``,
-   ``curves.png`` (learning curves and validation sAP, when training).
+   ``curves.png`` (learning curves and validation sAP, when training); when training also every run's
+   ``logs/<run>.csv`` and ``data.md`` (`simbench.study.record`).
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from simbench.study import evaluate as E
 from simbench.study.datasets import ensure_dataset
 from simbench.study.models import MODELS, ModelSpec, export_slim, load_model, sha256, train_all, worker_init
 from simbench.study.presets import StudyPreset
+from simbench.study.record import write_record_extras
 from simbench.study.report import latency_loss, plot_curves, plot_recovery, plot_speed_curve, recovery, table_md
 from simbench.study.stats import intervals, ratio_ci, recovery_ci
 
@@ -346,6 +348,8 @@ def _write(run: _Run, record: dict[str, Any]) -> None:
     plot_recovery(rows, speeds, run.out / "recovery.png")
     if run.train:
         plot_curves(run.runs_dir, run.out / "curves.png")
+        write_record_extras(run.preset, run.runs_dir, {"train": run.train_dir, "test": run.test_dir}, run.out,
+                            ms_to_us(run.preset.horizon_ms))
     print(text)
 
 

@@ -62,6 +62,14 @@ def test_outputs_and_keys(toy_run):
                    "Does the fusion module use the past?", "ChronoFuse_1x@no-past"):
         assert needle in text
     assert (out / "speed_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the record's logs and data summary come from the run itself
+    trained = {p.name for p in runs.iterdir() if (p / "log.csv").is_file()}
+    assert {p.stem for p in (out / "logs").glob("*.csv")} == trained
+    assert (out / "logs" / "rvt_1x.csv").read_bytes() == (runs / "rvt_1x" / "log.csv").read_bytes()
+    md = (out / "data.md").read_text()
+    assert "## train: `simbench inspect DATA_ROOT/train-" in md and "## test:" in md and "box side px" in md
+    for path in (r["datasets"]["test"]["path"], r["checkpoints"]["rvt_1x"]["path"]):
+        assert not path.startswith("/"), path
 
 
 def test_rerun_reuses_everything_and_gives_same_table(toy_run, tmp_path):
