@@ -31,7 +31,7 @@ def _generation_line(folder: Path) -> str:
     except (OSError, ValueError):
         return ""
     s = rec.get("generation_s")
-    return f" Generation: {s / 60:.1f} min of wall time (`dataset.json` `generation_s`)." if s else ""
+    return f"Generation: {s / 60:.1f} min of wall time (`dataset.json` `generation_s`)." if s else ""
 
 
 def data_md(preset: StudyPreset, folders: dict[str, Path], horizon_us: int) -> str:
@@ -45,7 +45,7 @@ def data_md(preset: StudyPreset, folders: dict[str, Path], horizon_us: int) -> s
              f"{te.duration_s:g} s per speed (seed {te.seed}; the same scenes at every speed).", ""]
     for part, folder in folders.items():
         folder = Path(folder)
-        lines += [f"## {part}: `simbench inspect DATA_ROOT/{folder.name}`", "", _generation_line(folder).strip(), "",
+        lines += [f"## {part}: `simbench inspect DATA_ROOT/{folder.name}`", "", _generation_line(folder), "",
                   "```", format_summary(dataset_summary(folder, horizon_us)), "```", ""]
     return "\n".join(lines)
 
