@@ -38,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default=None, choices=["cpu", "cuda", "auto"],
                    help="torch device for training and inference (default: the preset's; gpu: cuda)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--table-only", action="store_true",
+                   help="compute nothing: rewrite OUT/table.md from the record OUT/results.json with this "
+                        "checkout's report (e.g. after a change to the report's sections)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -60,6 +63,11 @@ def run(args: argparse.Namespace) -> int:
                + (" --train" if args.train else "") + (f" --steps {args.steps}" if args.steps else "")
                + (f" --device {args.device}" if args.device else ""))
     out = args.out if args.out is not None else DEFAULT_OUT[preset.name]
+    if args.table_only:
+        from simbench.study.report import rewrite_table
+
+        print(rewrite_table(out), end="")
+        return 0
     if args.ckpt_dir is not None or args.train:
         checkpoints = args.ckpt_dir
     else:

@@ -199,15 +199,112 @@ def _ablation_section(rows: dict, speeds: list[float], cis: dict | None) -> list
     return lines
 
 
+#: the full preset's goals (docs/STUDY.md): (text, kind, what, speed "1" | "avg", threshold). Kinds: ``row`` (a
+#: row's sAP ≥ threshold), ``recovery`` (a row's recovery fraction ≥ threshold), ``ratio`` (ChronoFuse_Mix / RVT_Mix
+#: on Avg ≥ threshold), ``diff`` (a paired difference of `simbench.study.stats.DIFFERENCES` whose interval lies
+#: above 0).
+TARGETS = (
+    ("zero-delay RVT_1x ≥ 40 sAP at 1×", "row", "rvt_1x@0", "1", 40.0),
+    ("ChronoFuse_1x − (RVT_1x + Kalman) > 0 beyond its interval at 1×", "diff",
+     "ChronoFuse_1x − (RVT_1x + Kalman)", "1", 0.0),
+    ("ChronoFuse_1x − (RVT_1x + Kalman) > 0 beyond its interval on Avg", "diff",
+     "ChronoFuse_1x − (RVT_1x + Kalman)", "avg", 0.0),
+    ("ChronoFuse_1x recovers ≥ 50 % of the 1× latency loss", "recovery", "chronofuse_1x", "1", 0.5),
+    ("ChronoFuse_Mix / RVT_Mix ≥ 1.5 on Avg", "ratio", "", "avg", 1.5),
+    ("ChronoFuse_1x − FT-only_1x > 0 beyond its interval on Avg", "diff", "ChronoFuse_1x − FT-only_1x", "avg", 0.0),
+    ("ChronoFuse_1x − ChronoFuse-nores_1x > 0 beyond its interval on Avg", "diff",
+     "ChronoFuse_1x − ChronoFuse-nores_1x", "avg", 0.0),
+    ("ChronoFuse_1x − ChronoFuse_1x@no-past > 0 beyond its interval on Avg", "diff",
+     "ChronoFuse_1x − ChronoFuse_1x@no-past", "avg", 0.0),
+)
+#: presets whose table carries the targets section
+TARGET_PRESETS = ("full",)
+
+
+def _speed_key(speeds: list[float], which: str) -> str | None:
+    """The record's key of speed 1× (``"1.0"``) or ``"avg"``; None when the run has no 1× speed."""
+    if which == "avg":
+        return "avg"
+    return next((str(k) for k in speeds if float(k) == float(which)), None)
+
+
+def _target_value(rows: dict, speeds: list[float], unc: dict[str, Any], kind: str, what: str, k: str
+                  ) -> tuple[float | None, Any]:
+    """(point value, 95 % interval) of one target's quantity; (None, None) where the record lacks it."""
+    if kind == "row":
+        if what not in rows:
+            return None, None
+        vals = [rows[what][str(s)]["sAP"] for s in speeds]
+        v = _avg(vals) if k == "avg" else rows[what][k]["sAP"]
+        return v, (unc.get("rows") or {}).get(what, {}).get(k)
+    if kind == "recovery":
+        v = recovery(rows, speeds).get(what, {}).get(k) if k != "avg" else None
+        return v, unc.get("recovery", {}).get(what, {}).get(k)
+    if kind == "ratio":
+        m, r = rows.get("chronofuse_mix"), rows.get("rvt_mix")
+        if not (m and r):
+            return None, None
+        am, ar = _avg([m[str(s)]["sAP"] for s in speeds]), _avg([r[str(s)]["sAP"] for s in speeds])
+        return (None if am is None or not ar else am / ar), unc.get("ratio_mix")
+    d = (unc.get("differences") or {}).get(what, {}).get(k)
+    return (None, None) if not d else (d["mean"], d["ci"])
+
+
+def _targets_section(rows: dict, speeds: list[float], meta: dict[str, Any], unc: dict[str, Any]) -> list[str]:
+    """Each goal of the full preset: the number, its 95 % interval and met / missed (`TARGETS`)."""
+    if meta.get("preset") not in TARGET_PRESETS:
+        return []
+    lines = ["", "## Targets", "",
+             "Thresholds are met by the point value; differences are met when their whole 95 % interval lies "
+             "above 0.", "", "| Target | Value [95 % interval] | Verdict |", "|---|---:|---|"]
+    for text, kind, what, which, thr in TARGETS:
+        k = _speed_key(speeds, which)
+        v, ci = (None, None) if k is None else _target_value(rows, speeds, unc, kind, what, k)
+        if v is None:
+            lines.append(f"| {text} | – | not measured |")
+            continue
+        digits = 2
+        cell = f"{v:+.{digits}f}" if kind == "diff" else f"{v:.{digits}f}"
+        cell += "" if not ci else f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+        if kind == "diff":
+            verdict = "met" if ci and ci[0] > thr else "missed"
+        else:
+            verdict = "met" if v >= thr else "missed"
+            if ci and ci[0] < thr <= ci[1]:
+                verdict += " (the interval spans the threshold)"
+        lines.append(f"| {text} | {cell} | {verdict} |")
+    return lines
+
+
 def table_md(rows: dict, speeds: list[float], meta: dict[str, Any], uncertainty: dict[str, Any] | None = None) -> str:
     """The markdown report: main sAP table (with 95 % intervals), sAP50, class-agnostic sAP, latency loss and
-    recovery, the fusion diagnostic, the differences the conclusions rest on, 1× ablation."""
+    recovery, the fusion diagnostic, the differences the conclusions rest on, 1× ablation and, for the full
+    preset, its targets with verdicts."""
     unc = uncertainty or {}
     cis = unc.get("rows")
     lines = (_preamble(meta, cis, unc.get("resamples")) + _metric_sections(rows, speeds, cis)
              + _recovery_section(rows, speeds, unc.get("recovery", {})) + _no_past_section(rows, speeds, cis)
-             + _differences_section(rows, speeds, unc) + _ablation_section(rows, speeds, cis))
+             + _differences_section(rows, speeds, unc) + _ablation_section(rows, speeds, cis)
+             + _targets_section(rows, speeds, meta, unc))
     return "\n".join(lines) + "\n"
+
+
+def rewrite_table(out: Path) -> str:
+    """Re-render ``OUT/table.md`` from ``OUT/results.json`` (the same record, this checkout's report code);
+    returns the text. Raises `chronofuse.errors.InputError` on a missing or unreadable record."""
+    import json
+
+    from chronofuse.errors import InputError
+
+    path = Path(out) / "results.json"
+    try:
+        record = json.loads(path.read_text())
+        rows, speeds, meta = record["rows"], record["speeds"], record["meta"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise InputError(f"{path}: not a study record ({e})") from None
+    text = table_md(rows, speeds, meta, record.get("uncertainty"))
+    atomic_write_bytes(Path(out) / "table.md", text.encode())
+    return text
 
 
 def _save_fig(fig: Any, path: Path) -> None:
