@@ -4,7 +4,8 @@ Every model gets the same budget: a shared RVT initialisation on observation tar
 (`StudyPreset.pretrain_steps`; `PRETRAIN_1X` on 1× data for the ``*_1x`` models, `PRETRAIN_MIX` on the 1×–4×
 splits for the ``*_mix`` models) and its own fine-tuning (`StudyPreset.steps`) at the lower `finetune_lr`, ×
 batch × sequence length. ``*_1x`` models train on the 1× training split only, ``*_mix`` on the 1×–4× splits jointly
-(the paper's "Mix"). A preset may train a subset (`models_of`) and start the initialisations from existing weights
+(the paper's "Mix"). A preset may train a subset (`models_of`), add `EXTRA_MODELS` (ChronoFuse on the ego-stabilised
+future targets of pursuit rollouts: trained and shipped, not scored) and start the initialisations from existing weights
 (`StudyPreset.pretrain_init_1x` / ``_mix``, e.g. the main study's shipped RVT checkpoints: the weights do not depend
 on the input size, so a checkpoint trained at 192×128 initialises a model of any resolution). The runs are
 independent once their initialisation exists, so `train_all` runs
@@ -46,7 +47,14 @@ class ModelSpec:
     variant: str
     mix: bool
     label: str
+    #: trains on the ego-stabilised future targets (`FUTURE_LABELS`: the files `simbench intercept-rollouts`
+    #: writes) instead of the labels at t_k + Δ; trained and shipped, not scored by the study, whose ground truth is
+    #: in the camera of t_k + Δ while these boxes are in the camera of t_k (docs/INTERCEPT.md)
+    future_labels: bool = False
 
+
+#: the per-sequence future-targets file of `ModelSpec.future_labels` models (`chronofuse.data.DataConfig`)
+FUTURE_LABELS = "future_labels_{horizon_us}.npy"
 
 MODELS: tuple[ModelSpec, ...] = (
     ModelSpec("rvt_1x", "rvt", False, "RVT_1x"),
@@ -55,6 +63,12 @@ MODELS: tuple[ModelSpec, ...] = (
     ModelSpec("chronofuse_1x", "chronofuse", False, "ChronoFuse_1x"),
     ModelSpec("rvt_mix", "rvt", True, "RVT_Mix"),
     ModelSpec("chronofuse_mix", "chronofuse", True, "ChronoFuse_Mix"),
+)
+
+#: models only a preset that names them trains (`StudyPreset.models`): ChronoFuse_1x on the ego-stabilised future
+#: targets of pursuit rollouts (the ``chronofuse-stab`` agent of `simbench intercept-bench`)
+EXTRA_MODELS: tuple[ModelSpec, ...] = (
+    ModelSpec("chronofuse-stab_1x", "chronofuse", False, "ChronoFuse-stab_1x", future_labels=True),
 )
 
 #: the shared RVT runs that initialise the study models (observation targets)
@@ -67,15 +81,26 @@ def pretrain_of(spec: ModelSpec) -> ModelSpec:
 
 
 def models_of(preset: StudyPreset) -> tuple[ModelSpec, ...]:
-    """The models `preset` trains and scores (`StudyPreset.models`, in `MODELS` order; all when empty), or
-    InputError naming an unknown one."""
+    """The models `preset` trains (`StudyPreset.models`, in `MODELS` then `EXTRA_MODELS` order; all of `MODELS`
+    when empty), or InputError naming an unknown one, or a future-labels model on data without those files."""
     if not preset.models:
         return MODELS
-    known = {m.name for m in MODELS}
-    bad = [n for n in preset.models if n not in known]
+    known = MODELS + EXTRA_MODELS
+    bad = [n for n in preset.models if n not in {m.name for m in known}]
     if bad:
-        raise InputError(f"preset {preset.name!r}: unknown model(s) {', '.join(bad)} (known: {', '.join(known)})")
-    return tuple(m for m in MODELS if m.name in preset.models)
+        raise InputError(f"preset {preset.name!r}: unknown model(s) {', '.join(bad)} "
+                         f"(known: {', '.join(m.name for m in known)})")
+    chosen = tuple(m for m in known if m.name in preset.models)
+    stab = [m.name for m in chosen if m.future_labels]
+    if stab and preset.source != "rollouts":
+        raise InputError(f"preset {preset.name!r}: {', '.join(stab)} train(s) on the future-labels files of pursuit "
+                         "rollouts; the preset's data (source generate) has none")
+    return chosen
+
+
+def scored(models: tuple[ModelSpec, ...]) -> tuple[ModelSpec, ...]:
+    """The models of `models` the study scores on its test set (all but `ModelSpec.future_labels` ones)."""
+    return tuple(m for m in models if not m.future_labels)
 
 
 def pretrain_init(preset: StudyPreset, pretrain: ModelSpec) -> Path | None:
@@ -105,10 +130,12 @@ def runs_dirname(preset: StudyPreset) -> str:
         + ("" if preset.partition_size is None else "-p{}x{}".format(*preset.partition_size))
 
 
-def data_config(preset: StudyPreset) -> DataConfig:
-    """Windows, stride and horizon of the study (µs), and the histogram cache."""
+def data_config(preset: StudyPreset, future_labels: bool = False) -> DataConfig:
+    """Windows, stride and horizon of the study (µs), and the histogram cache; with `future_labels`, the future
+    targets come from the sequences' `FUTURE_LABELS` files."""
     return DataConfig(window_us=ms_to_us(preset.window_ms), stride_us=ms_to_us(preset.stride_ms),
-                      horizon_us=ms_to_us(preset.horizon_ms), cache_mb=float(preset.cache_mb))
+                      horizon_us=ms_to_us(preset.horizon_ms), cache_mb=float(preset.cache_mb),
+                      future_labels=FUTURE_LABELS if future_labels else None)
 
 
 def train_config(preset: StudyPreset, spec: ModelSpec, train_dir: Path, steps: int, init: Path | None = None,
@@ -121,7 +148,8 @@ def train_config(preset: StudyPreset, spec: ModelSpec, train_dir: Path, steps: i
     finetune = init is not None if finetune is None else bool(finetune)
     gated = spec.variant == "chronofuse"  # the residual module: the one `fusion_init` and the warm-up apply to
     return TrainConfig(data_dir=str(train_dir), split="train", val_split="val", speeds=speeds, variant=spec.variant,
-                       size=preset.size, num_classes=NUM_SYNTHETIC_CLASSES, data=data_config(preset), steps=steps,
+                       size=preset.size, num_classes=NUM_SYNTHETIC_CLASSES,
+                       data=data_config(preset, spec.future_labels), steps=steps,
                        fusion_init=preset.fusion_init if gated else "paper",
                        fusion_warmup_steps=preset.fusion_warmup_steps if gated and finetune else 0,
                        val_sap_every=min(int(preset.val_sap_every_finetune if finetune else preset.val_sap_every),
@@ -265,6 +293,7 @@ def load_model(path: Path, device: str = "cpu") -> tuple[torch.nn.Module, TrainC
     return model.float().eval().to(device), cfg
 
 
-__all__ = ["MODELS", "PRETRAIN_1X", "PRETRAIN_MIX", "ModelSpec", "TrainJob", "data_config", "export_slim",
-           "jobs_for", "load_model", "models_of", "pretrain_init", "run_job", "runs_dirname", "selected", "sha256",
+__all__ = ["EXTRA_MODELS", "FUTURE_LABELS", "MODELS", "PRETRAIN_1X", "PRETRAIN_MIX", "ModelSpec", "TrainJob",
+           "data_config", "export_slim", "jobs_for", "load_model", "models_of", "pretrain_init", "run_job",
+           "runs_dirname", "scored", "selected", "sha256",
            "train_all", "train_config", "worker_init"]

@@ -76,7 +76,8 @@ class StudyPreset:
             per speed (`DataSpec.duration_s`: the episode time limit) with `rollout`; `label_hz` is then the env's
             step rate (one label per 33.333 ms step) and not used.
         rollout: the pursuit of a ``rollouts`` preset (`RolloutSpec`).
-        models: names of the trained and scored models (`simbench.study.models.MODELS`; empty: all of them).
+        models: names of the trained models (`simbench.study.models.MODELS`, `EXTRA_MODELS`; empty: all of `MODELS`);
+            all but the `EXTRA_MODELS` ones are scored.
         ckpt_names: file name of each model's shipped checkpoint in the checkpoint folder (default ``<model>.pt``).
         pretrain_init_1x, pretrain_init_mix: checkpoints the shared initialisations start from (None: from
             scratch): a file name in `simbench.resources.checkpoints_dir()` (the main study's shipped slim
@@ -235,11 +236,13 @@ class StudyPreset:
         return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
 
 
-#: the interception benchmark's detectors (`simbench intercept-bench`): the study's four main models, each shipped
-#: under the name ``intercept-bench --ckpt-dir`` looks for (RVT_Mix as ``rvt-mix.pt``, which the bench does not use)
-INTERCEPT_MODELS = ("rvt_1x", "chronofuse_1x", "rvt_mix", "chronofuse_mix")
+#: the interception benchmark's detectors (`simbench intercept-bench`): the study's four main models and ChronoFuse_1x
+#: on the rollouts' ego-stabilised future targets (trained and shipped for the ``chronofuse-stab`` agent, not scored:
+#: `simbench.study.models.EXTRA_MODELS`), each shipped under the name ``intercept-bench --ckpt-dir`` looks for
+#: (RVT_Mix as ``rvt-mix.pt``, which the bench does not use)
+INTERCEPT_MODELS = ("rvt_1x", "chronofuse_1x", "rvt_mix", "chronofuse_mix", "chronofuse-stab_1x")
 INTERCEPT_CKPT_NAMES = {"rvt_1x": "rvt.pt", "chronofuse_1x": "chronofuse.pt", "rvt_mix": "rvt-mix.pt",
-                        "chronofuse_mix": "chronofuse-mix.pt"}
+                        "chronofuse_mix": "chronofuse-mix.pt", "chronofuse-stab_1x": "chronofuse-stab.pt"}
 # The intercept preset's sizes, chosen for rollouts + training <= 2 h 30 min on a 2-core AMD Zen 1 at 2.0 GHz (two
 # one-thread processes; measurements, commands and the arithmetic in docs/STUDY.md, "The intercept preset"): the
 # runs train on random 192x192 crops of the 384x288 frames (train_crop; the target sits near the image centre, which
@@ -249,8 +252,9 @@ INTERCEPT_CKPT_NAMES = {"rvt_1x": "rvt.pt", "chronofuse_1x": "chronofuse.pt", "r
 # 14 s, 4x 50 s). So: 20 training + 8 test episodes per speed (about 29 min with 2 workers), 1,000-step
 # initialisations from the main study's rvt_1x / rvt_mix (about 51 / 65 min; validation sAP once, at the end: it
 # costs about 6 min on the mixed-speed validation split), 200-step fine-tunes with validation sAP at steps 100 and
-# 200 (about 39 min more for the four), 6 validation-loss batches: about 2 h 14 min (2 h 28 min with 20 % slower
-# steps). On whole frames the same recipe would need about 4 h 18 min. The attention partition is fixed at 2 x 2
+# 200 (about 39 min more for the four; the fifth, ChronoFuse on the ego-stabilised targets, about 14 min, runs on
+# the process that would otherwise wait for the last mixed fine-tune), 6 validation-loss batches: about 2 h 14 min
+# (2 h 28 min with 20 % slower steps). On whole frames the same recipe would need about 4 h 18 min. The attention partition is fixed at 2 x 2
 # feature px (partition_size): RVT's rule would give 3 x 3 on the crops and 5 x 6 on the padded whole frames, so the
 # models would attend over partitions at inference that they never trained on (the main study's 192x128 models
 # trained on 2 x 3).

@@ -53,6 +53,7 @@ from simbench.study.models import (
     models_of,
     pretrain_init,
     runs_dirname,
+    scored,
     sha256,
     train_all,
     worker_init,
@@ -279,15 +280,16 @@ def _eval_settings(run: _Run, ckpts: dict[str, Path], data_cfg: Any, horizon: in
             return EvalSettings(float(d["nms_iou"]), float(d["score_cut"])), d.get("tuning", [])
         return EvalSettings(preset.nms_ious[0], preset.score_cuts[0]), []
     lowest = min(preset.score_cuts)
+    names = [m.name for m in scored(run.models)]  # the scored models (not the ego-stabilised ones)
     tasks = [(str(ckpts[n]), str(run.train_dir), 1.0, "val",
               str(run.cache(n, ckpts[n], run.train_dir, "val", 1.0, EvalSettings(nms, lowest))),
-              EvalSettings(nms, lowest), preset.device, False) for n in ckpts for nms in preset.nms_ious]
+              EvalSettings(nms, lowest), preset.device, False) for n in names for nms in preset.nms_ious]
     _run_predictions(preset, tasks, "validation predictions", run.progress)
     labels, ltimes, steps = _val_split(run, data_cfg)
     tuning = []
     for nms, cut in itertools.product(preset.nms_ious, preset.score_cuts):
         saps = {}
-        for n in ckpts:
+        for n in names:
             p = E.load_predictions(run.cache(n, ckpts[n], run.train_dir, "val", 1.0, EvalSettings(nms, lowest)))
             kept = {k: v[v["class_confidence"] >= cut] for k, v in p.items()}
             saps[n] = E.score(kept, labels, ltimes, steps, horizon)["sAP"]

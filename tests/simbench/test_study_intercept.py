@@ -1,5 +1,6 @@
-"""The ``intercept`` preset of the study: rollout data, the four main models from the main study's shipped RVT
-weights, checkpoints named for ``intercept-bench --ckpt-dir``; end to end at toy size (``intercept-toy``)."""
+"""The ``intercept`` preset of the study: rollout data, the four main models and the ego-stabilised ChronoFuse from
+the main study's shipped RVT weights, checkpoints named for ``intercept-bench --ckpt-dir``; end to end at toy size
+(``intercept-toy``)."""
 
 import dataclasses
 import json
@@ -13,26 +14,38 @@ from simbench.cli import main
 from simbench.study.presets import INTERCEPT_CKPT_NAMES, INTERCEPT_MODELS, RolloutSpec, get_preset
 
 
-def test_intercept_preset_trains_the_four_main_models_on_rollouts():
-    from simbench.envs.bench import LEARNED, STABILISED
-    from simbench.study.models import jobs_for, models_of
+def test_intercept_preset_trains_the_bench_models_on_rollouts():
+    from simbench.envs.bench import LEARNED
+    from simbench.study.models import FUTURE_LABELS, jobs_for, models_of, train_config
     from simbench.study.runner import _Run
 
     p = get_preset("intercept")
     assert p.source == "rollouts" and p.scene == "intercept" and p.resolution == "384x288"
-    assert [m.label for m in models_of(p)] == ["RVT_1x", "ChronoFuse_1x", "RVT_Mix", "ChronoFuse_Mix"]
-    # every learned agent's checkpoint but the ego-stabilised ChronoFuse's (`STABILISED`: trained on
-    # future_labels files, which the preset does not train)
-    assert {f"{LEARNED[a]}.pt" for a in LEARNED if a not in STABILISED} <= {p.ckpt_file(m) for m in INTERCEPT_MODELS} \
+    assert [m.label for m in models_of(p)] == ["RVT_1x", "ChronoFuse_1x", "RVT_Mix", "ChronoFuse_Mix",
+                                               "ChronoFuse-stab_1x"]
+    # every learned agent of the bench finds its checkpoint among the preset's
+    assert {f"{LEARNED[a]}.pt" for a in LEARNED} <= {p.ckpt_file(m) for m in INTERCEPT_MODELS} \
         == set(INTERCEPT_CKPT_NAMES.values())
     jobs = jobs_for(p, models_of(p))
     assert [j.spec.name for j in jobs if j.init is None] == ["rvt_pretrain", "rvt_pretrain_mix"]
     assert sorted(j.spec.name for j in jobs if j.init is not None) == sorted(INTERCEPT_MODELS)
+    # only the ego-stabilised model trains on the rollouts' future-labels files, from the 1× initialisation
+    cfgs = {j.spec.name: train_config(p, j.spec, Path("d"), j.steps) for j in jobs}
+    assert {n for n, c in cfgs.items() if c.data.future_labels} == {"chronofuse-stab_1x"}
+    assert cfgs["chronofuse-stab_1x"].data.future_labels_file == "future_labels_33333.npy" == \
+        FUTURE_LABELS.format(horizon_us=33333)
+    assert next(j for j in jobs if j.spec.name == "chronofuse-stab_1x").init.name == "rvt_pretrain"
+    # ... and is not scored: the study's ground truth is in the camera of t_k + Δ, its boxes in that of t_k
     rows = {r.key for r in _Run(p, [1.0], Path("."), Path("."), False, False, Path(".")).rows}
-    assert rows == set(INTERCEPT_MODELS) | {"rvt_1x@0", "rvt_1x+cv", "rvt_1x+kalman", "rvt_mix+kalman"}
-    # the main study keeps all its models and default names
+    assert rows == set(INTERCEPT_MODELS) - {"chronofuse-stab_1x"} | {"rvt_1x@0", "rvt_1x+cv", "rvt_1x+kalman",
+                                                                   "rvt_mix+kalman"}
+    # the main study keeps all its models and default names, and cannot train the stabilised one (no such files)
     full = get_preset("full")
     assert len(models_of(full)) == 6 and full.ckpt_file("rvt_1x") == "rvt_1x.pt"
+    with pytest.raises(InputError, match="future-labels files"):
+        models_of(dataclasses.replace(full, models=("rvt_1x", "chronofuse-stab_1x")))
+    with pytest.raises(InputError, match="unknown model"):
+        models_of(dataclasses.replace(full, models=("rvt_2x",)))
 
 
 def test_intercept_runs_train_on_crops_and_the_other_presets_on_whole_frames():
@@ -122,6 +135,7 @@ def test_toy_run_records_rollout_data_models_and_bench_names(toy_run, tmp_path):
     r = json.loads((out / "results.json").read_text())
     assert r["meta"]["source"] == "rollouts" and r["preset"]["models"] == list(INTERCEPT_MODELS)
     assert set(r["checkpoints"]) == set(INTERCEPT_MODELS)
+    assert "chronofuse-stab_1x" not in r["rows"] and "ChronoFuse-stab" not in (out / "table.md").read_text()
     for model, name in INTERCEPT_CKPT_NAMES.items():
         assert r["checkpoints"][model]["path"] == f"checkpoints/{name}"
         assert (out / "checkpoints" / name).stat().st_size < 5 * 2**20
@@ -144,10 +158,10 @@ def test_toy_run_records_rollout_data_models_and_bench_names(toy_run, tmp_path):
     # intercept-bench finds and runs every learned agent's checkpoint by name
     bench = tmp_path / "bench"
     assert main(["intercept-bench", "--episodes", "1", "--speeds", "1", "--agents", "rvt", "chronofuse",
-                 "chronofuse-mix", "--ckpt-dir", str(out / "checkpoints"), "--resolution", "256x192", "--duration",
-                 "0.2", "--out", str(bench)]) == 0
+                 "chronofuse-mix", "chronofuse-stab", "--ckpt-dir", str(out / "checkpoints"), "--resolution",
+                 "256x192", "--duration", "0.2", "--out", str(bench)]) == 0
     rows = json.loads((bench / "results.json").read_text())["rows"]
-    assert {row["agent"] for row in rows} == {"rvt", "chronofuse", "chronofuse-mix"}
+    assert {row["agent"] for row in rows} == {"rvt", "chronofuse", "chronofuse-mix", "chronofuse-stab"}
 
 
 @pytest.mark.slow
