@@ -255,9 +255,9 @@ INTERCEPT_CKPT_NAMES = {"rvt_1x": "rvt.pt", "chronofuse_1x": "chronofuse.pt", "r
 # 200 (about 39 min more for the four; the fifth, ChronoFuse on the ego-stabilised targets, about 14 min, runs on
 # the process that would otherwise wait for the last mixed fine-tune), 6 validation-loss batches: about 2 h 14 min
 # (2 h 28 min with 20 % slower steps). On whole frames the same recipe would need about 4 h 18 min. The attention
-# partition is fixed at 2 x 2 feature px (partition_size): RVT's rule would give 3 x 3 on the crops and 5 x 6 on the padded whole frames, so the
-# models would attend over partitions at inference that they never trained on (the main study's 192x128 models
-# trained on 2 x 3).
+# partition is fixed at 2 x 2 feature px (partition_size): RVT's rule would give 3 x 3 on the crops and 5 x 6 on
+# the padded whole frames, so the models would attend over partitions at inference that they never trained on (the
+# main study's 192x128 models trained on 2 x 3).
 _INTERCEPT = dict(source="rollouts", scene="intercept", resolution="384x288", dvs="clean", models=INTERCEPT_MODELS,
                   ckpt_names=INTERCEPT_CKPT_NAMES, pretrain_init_1x="rvt_1x.pt", pretrain_init_mix="rvt_mix.pt",
                   no_past_rows=False, train_crop="192x192", partition_size=(2, 2))
