@@ -22,8 +22,10 @@ Checkpoints: ``--rvt-ckpt`` / ``--chronofuse-ckpt`` / ``--chronofuse-mix-ckpt`` 
 ``<kind>/last.pt``, ``<kind>/best.pt``). Learned agents
 without one are skipped (stderr); a bad checkpoint or one of another resolution is a one-line error (exit 2).
 Episode i uses ``reset(seed=seed + i)`` for every agent and speed: the same scenes for all agents; the output does
-not depend on ``--workers``. ``--video`` writes ``video/<agent>.mp4`` of episode ``--video-episode`` at the first
-speed for every agent.
+not depend on ``--workers``. Every finished episode is kept in ``OUT/.episodes/`` (keyed by the code's commit, agent,
+checkpoint sha256, speed, seed and settings): rerunning an interrupted command resumes it with the same results
+(``--no-cache``: run every episode afresh, keep nothing). ``--video`` writes ``video/<agent>.mp4`` of episode
+``--video-episode`` at the first speed for every agent.
 """
 
 from __future__ import annotations
@@ -39,10 +41,12 @@ import numpy as np
 from chronofuse.cli.options import PERIOD_MS, add_device, ms_arg, resolve_device
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_write_bytes, atomic_write_json
-from simbench.envs.bench import AGENTS, LEARNED, BenchSettings, format_table, plot, run_bench
+from simbench.envs.bench import AGENTS, LEARNED, BenchSettings, env_defaults, format_table, plot, run_bench
 
 #: default output: next to the committed record in results/intercept/, never over it
 DEFAULT_OUT = Path("results/intercept/latest")
+#: the finished episodes of a run, in its output folder (resuming; not part of the record)
+CACHE_DIRNAME = ".episodes"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -68,6 +72,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1, help="parallel episode processes (default 1)")
     p.add_argument("--hfov", type=float, default=None, metavar="DEG",
                    help="replace the scene's horizontal field of view (deg; for lens sweeps)")
+    p.add_argument("--no-cache", action="store_true",
+                   help="do not read or write OUT/.episodes/ (the finished episodes an interrupted run resumes from)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="write video/<agent>.mp4 of one episode per agent")
     p.add_argument("--video-episode", type=int, default=0, help="episode index of the videos (default 0)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT,
@@ -126,27 +133,24 @@ def run(args: argparse.Namespace) -> int:
     if not agents:
         raise InputError("no agent to run")
     from simbench.envs.bench import run_one
-    from simbench.envs.intercept import InterceptEnv
     from simbench.envs.video import write_video
 
     settings = BenchSettings(horizon_us=horizon_us, width=width, height=height, duration_s=float(args.duration),
                              scene=str(args.scene), seed=int(args.seed), device=device,
                              hfov_deg=None if args.hfov is None else float(args.hfov))
     t_all = time.perf_counter()
-    res = run_bench(agents, args.speeds, args.episodes, settings, workers=args.workers)
+    out = args.out
+    res = run_bench(agents, args.speeds, args.episodes, settings, workers=args.workers,
+                    cache_dir=None if args.no_cache else out / CACHE_DIRNAME, progress=not args.no_progress)
     table = format_table(res["rows"], res["paired"])
     print(table)
-    out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    env = InterceptEnv(render_events=False)
-    env_defaults = {"a_max_mps2": env.cfg.a_max_mps2, "v_max_mps": env.cfg.v_max_mps, "slew_dps": env.cfg.slew_dps,
-                    "capture_radius_m": env.capture_radius_m, "stride_us": env.stride_us, "look": env.look,
-                    "scenario": env.scenario.to_dict() if env.scenario is not None else None}
+    defaults = env_defaults()
     config = {"episodes": args.episodes, "speeds": list(args.speeds), "agents": [a for a, _ in agents],
               "checkpoints": {a: str(c) for a, c in agents if c is not None}, "scene": str(args.scene),
               "seed": args.seed, "horizon_us": horizon_us, "time_limit_s": args.duration,
               "width": width, "height": height, "hfov_deg": args.hfov, "pn_navigation_constant": PNAgent().N,
-              "env_defaults": env_defaults,
+              "env_defaults": defaults,
               "statistics": "Wilson 95 % score intervals; paired differences: 95 % paired-bootstrap percentile "
                             "interval (10 000 episode resamples, seed 0) and McNemar discordant counts"}
     atomic_write_json(out / "results.json", {"config": config, "rows": res["rows"], "paired": res["paired"],
@@ -161,6 +165,9 @@ def run(args: argparse.Namespace) -> int:
                           record=True)
             v = write_video(rec["trace"], out / "video" / f"{a}.mp4", f"{a} {k:g}x seed {rec['seed']}")
             print(f"intercept-bench: video {a}: {v['frames']} frames", file=sys.stderr)
+    ran = "" if res["episode_wall_s"] is None else (
+        f"; {res['episodes_from_cache']} episode(s) from {out / CACHE_DIRNAME}, the episodes' own wall time summed "
+        f"{res['episode_wall_s']:.1f} s")
     print(f"intercept-bench: wrote {out}/table.md, results.json, intercept.png in "
-          f"{time.perf_counter() - t_all:.1f} s with {args.workers} worker(s) ({cmd})", file=sys.stderr)
+          f"{time.perf_counter() - t_all:.1f} s with {args.workers} worker(s){ran} ({cmd})", file=sys.stderr)
     return 0

@@ -12,6 +12,12 @@ independent of the others and of the process it runs in, and results are put bac
 order, so the output does not depend on `workers`. Units: times in s (time to intercept, time limit), distances in
 m, Δ in µs, box sides in px.
 
+Resuming: with a `cache_dir`, every finished episode's record is written there (atomically, one JSON file per
+episode, named by a hash of what decides it: `EPISODE_CACHE_VERSION`, the code's commit, the agent, the sha256 of
+its checkpoint, speed, seed, `BenchSettings` and the env's defaults), and a rerun reads it instead of running the
+episode again. Records round-trip exactly through JSON, so a resumed run writes the same results as an
+uninterrupted one.
+
 Statistics: capture rates with Wilson 95 % score intervals; paired differences of capture rate between each agent
 and a reference agent (the delayed oracle when it ran, else the first agent) over the same episodes, with a 95 %
 paired-bootstrap percentile interval (episodes resampled with replacement, `BOOTSTRAP_RESAMPLES` resamples, seed
@@ -20,7 +26,9 @@ paired-bootstrap percentile interval (episodes resampled with replacement, `BOOT
 
 from __future__ import annotations
 
+import hashlib
 import io
+import json
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -30,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from chronofuse.errors import InputError
-from chronofuse.fileio import atomic_write_bytes
+from chronofuse.fileio import atomic_write_bytes, atomic_write_json
 from chronofuse.units import DEFAULT_PERIOD_US
 
 AGENTS = ("gt", "gt-delayed", "gt-delayed-ego", "gt-delayed-kalman", "gt-delayed-ego-kalman", "rvt", "rvt-ego",
@@ -66,6 +74,8 @@ DESCRIPTIONS = {"gt": "(a) PN + ground truth at t", "gt-delayed": "(b) PN + grou
                                    "of t_k"}
 WILSON_Z = 1.959963984540054
 BOOTSTRAP_RESAMPLES = 10_000
+#: bump when an episode's record changes for the same key (agent, checkpoint, speed, seed, settings, commit)
+EPISODE_CACHE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -179,11 +189,78 @@ def run_one(agent: str, ckpt: str | None, speed: float, seed: int, s: BenchSetti
     return out
 
 
-def run_tasks(tasks: list[tuple], workers: int) -> list[dict[str, Any]]:
-    """`run_one(*task)` for every task, in task order (`simbench.envs.parallel.run_parallel`)."""
+def run_tasks(tasks: list[tuple], workers: int, progress: str | None = None) -> list[dict[str, Any]]:
+    """`run_one(*task)` for every task, in task order (`simbench.envs.parallel.run_parallel`; `progress`: the
+    description of a progress bar on stderr, None for none)."""
     from simbench.envs.parallel import run_parallel
 
-    return run_parallel(run_one, tasks, workers)
+    return run_parallel(run_one, tasks, workers, progress)
+
+
+def _file_sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def env_defaults() -> dict[str, Any]:
+    """What decides an episode beyond `BenchSettings`: the env's pursuer limits and the scenario defaults."""
+    from simbench.envs.intercept import InterceptEnv
+
+    env = InterceptEnv(render_events=False)
+    try:
+        return {"a_max_mps2": env.cfg.a_max_mps2, "v_max_mps": env.cfg.v_max_mps, "slew_dps": env.cfg.slew_dps,
+                "capture_radius_m": env.capture_radius_m, "stride_us": env.stride_us, "look": env.look,
+                "scenario": env.scenario.to_dict() if env.scenario is not None else None}
+    finally:
+        env.close()
+
+
+def episode_keys(tasks: list[tuple], settings: BenchSettings) -> list[str]:
+    """The cache key (sha256 hex) of every task ``(agent, ckpt, speed, seed, settings)`` of `run_bench`."""
+    from simbench.generate.dataset import git_commit
+
+    shas: dict[str, str] = {}
+    base = {"version": EPISODE_CACHE_VERSION, "commit": git_commit(), "settings": asdict(settings),
+            "env": env_defaults()}
+    keys = []
+    for agent, ckpt, speed, seed, _ in tasks:
+        if ckpt is not None and ckpt not in shas:
+            shas[ckpt] = _file_sha256(ckpt)
+        payload = {**base, "agent": agent, "ckpt_sha256": None if ckpt is None else shas[ckpt],
+                   "speed": float(speed), "seed": int(seed)}
+        keys.append(hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest())
+    return keys
+
+
+def run_cached(path: str, agent: str, ckpt: str | None, speed: float, seed: int, s: BenchSettings
+               ) -> dict[str, Any]:
+    """`run_one` through the episode file `path`: read it when it exists, else run the episode and write its record
+    and wall time (s) there atomically. Returns the record (without the wall time)."""
+    p = Path(path)
+    if p.is_file():
+        try:
+            return json.loads(p.read_text())["record"]
+        except (OSError, ValueError, KeyError, TypeError):
+            pass                                  # unreadable: run the episode again and replace it
+    t0 = time.perf_counter()
+    rec = run_one(agent, ckpt, speed, seed, s)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(p, {"record": rec, "wall_s": round(time.perf_counter() - t0, 3)})
+    return rec
+
+
+def cached_wall_s(paths: list[Path]) -> float:
+    """Sum of the wall times (s) the episode files in `paths` record: what the episodes cost when they ran."""
+    total = 0.0
+    for p in paths:
+        try:
+            total += float(json.loads(Path(p).read_text()).get("wall_s", 0.0))
+        except (OSError, ValueError, TypeError, AttributeError):
+            continue
+    return total
 
 
 # ------------------------------------------------------------------------------------------------------- statistics
@@ -234,12 +311,15 @@ def summarize(eps: list[dict]) -> dict:
 
 
 def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episodes: int, settings: BenchSettings,
-              workers: int = 1) -> dict[str, Any]:
-    """Run every (agent, checkpoint) at every speed for `episodes` episodes.
+              workers: int = 1, cache_dir: Path | None = None, progress: bool = False) -> dict[str, Any]:
+    """Run every (agent, checkpoint) at every speed for `episodes` episodes; with `cache_dir`, through the episode
+    files there (module docstring: an interrupted run resumes), with `progress`, a progress bar on stderr.
 
     Returns {"rows": [{agent, speed, summarize(...)}], "episodes": {"agent@kx": records}, "paired": [{speed,
-    agent, reference, paired_difference(...)}], "wall_s": the run's wall time (s), "settings"}. Every checkpoint is
-    loaded (and checked against the resolution) before the first episode. Progress lines go to stderr.
+    agent, reference, paired_difference(...)}], "wall_s": this call's wall time (s), "episodes_from_cache": how
+    many episodes were read from `cache_dir`, "episode_wall_s": the summed wall time of every episode when it ran
+    (s; from the episode files; None without a cache), "settings"}. Every checkpoint is loaded (and checked against
+    the resolution) before the first episode. Progress lines go to stderr.
     """
     for a, ck in agents:                       # load every checkpoint once here: a bad one fails before any work
         if a in LEARNED:
@@ -248,7 +328,19 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
     tasks = [(a, None if ck is None else str(ck), k, settings.seed + i, settings) for a, ck, k in keys
              for i in range(episodes)]
     t0 = time.perf_counter()
-    recs = run_tasks(tasks, workers)
+    desc = "intercept-bench episodes" if progress else None
+    cached, paths = 0, []
+    if cache_dir is None:
+        recs = run_tasks(tasks, workers, desc)
+    else:
+        from simbench.envs.parallel import run_parallel
+
+        paths = [Path(cache_dir) / f"{t[0]}@{t[2]:g}x" / f"seed{t[3]}-{h[:16]}.json"
+                 for t, h in zip(tasks, episode_keys(tasks, settings))]
+        cached = sum(p.is_file() for p in paths)
+        if cached:
+            print(f"intercept-bench: {cached} of {len(tasks)} episodes from {cache_dir}", file=sys.stderr)
+        recs = run_parallel(run_cached, [(str(p), *t) for p, t in zip(paths, tasks)], workers, desc)
     wall = time.perf_counter() - t0
     rows, per_episode = [], {}
     for j, (a, _, k) in enumerate(keys):
@@ -268,7 +360,8 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
             if a != ref:
                 ra = np.array([e["capture"] for e in per_episode[f"{a}@{float(k):g}x"]])
                 paired.append({"speed": float(k), "agent": a, "reference": ref, **paired_difference(ra, rb)})
-    return {"rows": rows, "episodes": per_episode, "paired": paired, "wall_s": wall, "settings": asdict(settings)}
+    return {"rows": rows, "episodes": per_episode, "paired": paired, "wall_s": wall, "episodes_from_cache": cached,
+            "episode_wall_s": cached_wall_s(paths) if cache_dir is not None else None, "settings": asdict(settings)}
 
 
 def format_table(rows: list[dict], paired: list[dict] | None = None) -> str:

@@ -8,12 +8,22 @@ import os
 from typing import Any, Callable, Sequence
 
 
-def run_parallel(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int) -> list[Any]:
-    """``[fn(*t) for t in tasks]`` with `workers` processes; results in task order whatever the worker count."""
+def run_parallel(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int,
+                 progress: str | None = None) -> list[Any]:
+    """``[fn(*t) for t in tasks]`` with `workers` processes; results in task order whatever the worker count.
+    `progress`: the description of a tqdm bar on stderr counting finished tasks (None: no bar)."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(tasks), desc=progress or "", unit="task", disable=progress is None, dynamic_ncols=True)
     if workers <= 1:
-        return [fn(*t) for t in tasks]
+        out = []
+        for t in tasks:
+            out.append(fn(*t))
+            bar.update()
+        bar.close()
+        return out
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from simbench.generate.backends import _worker_init
 
@@ -22,6 +32,10 @@ def run_parallel(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int) -
                              initargs=(os.getpid(),)) as ex:
         try:
             futs = [ex.submit(fn, *t) for t in tasks]
+            for f in as_completed(futs):
+                f.result()                       # the first failure stops the run
+                bar.update()
+            bar.close()
             return [f.result() for f in futs]
         except BaseException:
             for f in futs:

@@ -124,6 +124,45 @@ def test_worker_count_does_not_change_results_and_video(tmp_path):
         assert n == res["episodes"][f"{agent}@1x"][0]["steps"]
 
 
+def test_an_interrupted_run_resumes_from_its_episode_files(tmp_path, capsys):
+    """Episodes land in OUT/.episodes as they finish; a rerun reads them (keeping the files), runs the missing and
+    unreadable ones, and writes the results of an uninterrupted run without a cache."""
+    fresh = _bench(tmp_path, "fresh", "--no-cache")
+    assert not (fresh / ".episodes").exists()
+    out = _bench(tmp_path, "res", "--workers", "2")
+    files = sorted((out / ".episodes").rglob("*.json"))
+    assert len(files) == 6 and {f.parent.name for f in files} == {"gt-delayed@1x", "gt-delayed-ego@1x",
+                                                                   "gt-delayed-ego-kalman@1x"}
+    assert (out / "results.json").read_bytes() == (fresh / "results.json").read_bytes()
+    files[0].unlink()                              # interrupted before this episode finished
+    files[1].write_text("{trunc")                  # killed while writing (atomic writes make this unlikely)
+    kept = {f: f.stat().st_mtime_ns for f in files[2:]}
+    capsys.readouterr()
+    _bench(tmp_path, "res")
+    err = capsys.readouterr().err
+    assert "5 of 6 episodes from" in err and "episodes' own wall time summed" in err
+    assert all(f.stat().st_mtime_ns == t for f, t in kept.items()) and files[0].is_file()
+    assert json.loads(files[1].read_text())["record"]["seed"] in (0, 1)
+    assert (out / "results.json").read_bytes() == (fresh / "results.json").read_bytes()
+
+
+def test_episode_keys_change_with_what_decides_an_episode(tmp_path):
+    import dataclasses
+
+    from simbench.envs.bench import BenchSettings, episode_keys
+
+    s = BenchSettings(width=64, height=48, duration_s=0.3)
+    ck = tmp_path / "a.pt"
+    ck.write_bytes(b"weights a")
+    tasks = [("gt", None, 1.0, 0, s), ("gt", None, 1.0, 1, s), ("gt", None, 2.0, 0, s), ("gt-delayed", None, 1.0, 0, s),
+             ("rvt", str(ck), 1.0, 0, s)]
+    keys = episode_keys(tasks, s)
+    assert len(set(keys)) == len(keys) and episode_keys(tasks, s) == keys
+    assert episode_keys(tasks, dataclasses.replace(s, duration_s=0.4))[0] != keys[0]
+    ck.write_bytes(b"weights b")                   # other weights at the same path: another episode
+    assert episode_keys(tasks, s)[4] != keys[4]
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_bench_workers_exit_when_parent_is_sigkilled(python_process):
     script = (f"{SIGINT_DEFAULT}from simbench.envs.bench import BenchSettings, run_tasks; "
