@@ -197,14 +197,6 @@ def run_tasks(tasks: list[tuple], workers: int, progress: str | None = None) -> 
     return run_parallel(run_one, tasks, workers, progress)
 
 
-def _file_sha256(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def env_defaults() -> dict[str, Any]:
     """What decides an episode beyond `BenchSettings`: the env's pursuer limits and the scenario defaults."""
     from simbench.envs.intercept import InterceptEnv
@@ -218,21 +210,54 @@ def env_defaults() -> dict[str, Any]:
         env.close()
 
 
-def episode_keys(tasks: list[tuple], settings: BenchSettings) -> list[str]:
-    """The cache key (sha256 hex) of every task ``(agent, ckpt, speed, seed, settings)`` of `run_bench`."""
+def code_id() -> str:
+    """The code's identity for the episode cache: the git commit of a clean checkout, else (uncommitted changes, or
+    an installed package) the commit or ``no-git`` plus a hash of every ``.py`` file of chronofuse and simbench."""
+    import chronofuse
+    import simbench
     from simbench.generate.dataset import git_commit
 
+    commit = git_commit()
+    if commit and not commit.endswith("-dirty"):
+        return commit
+    h = hashlib.sha256()
+    for pkg in (chronofuse, simbench):
+        root = Path(pkg.__file__).parent
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root.parent).as_posix().encode())
+            h.update(f.read_bytes())
+    return f"{commit or 'no-git'}+{h.hexdigest()[:16]}"
+
+
+def episode_keys(tasks: list[tuple], settings: BenchSettings) -> list[str]:
+    """The cache key (sha256 hex) of every task ``(agent, ckpt, speed, seed, settings)`` of `run_bench`: the cache
+    version, `code_id`, the settings, the loaded scene (so an edited scene file is another episode), the env's
+    defaults, the agent, its checkpoint's sha256, speed and seed."""
+    import dataclasses
+
+    from chronofuse.fileio import file_sha256
+    from simbench.scenes import load_scene
+
     shas: dict[str, str] = {}
-    base = {"version": EPISODE_CACHE_VERSION, "commit": git_commit(), "settings": asdict(settings),
-            "env": env_defaults()}
+    base = {"version": EPISODE_CACHE_VERSION, "code": code_id(), "settings": asdict(settings),
+            "scene": dataclasses.asdict(load_scene(settings.scene)), "env": env_defaults()}
     keys = []
     for agent, ckpt, speed, seed, _ in tasks:
         if ckpt is not None and ckpt not in shas:
-            shas[ckpt] = _file_sha256(ckpt)
+            shas[ckpt] = file_sha256(ckpt)
         payload = {**base, "agent": agent, "ckpt_sha256": None if ckpt is None else shas[ckpt],
                    "speed": float(speed), "seed": int(seed)}
         keys.append(hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest())
     return keys
+
+
+def cached_record(path: Path) -> dict[str, Any] | None:
+    """The episode record of the episode file `path`, None when it is missing or unreadable."""
+    try:
+        rec = json.loads(Path(path).read_text())["record"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return rec if isinstance(rec, dict) else None
 
 
 def run_cached(path: str, agent: str, ckpt: str | None, speed: float, seed: int, s: BenchSettings
@@ -240,12 +265,10 @@ def run_cached(path: str, agent: str, ckpt: str | None, speed: float, seed: int,
     """`run_one` through the episode file `path`: read it when it exists, else run the episode and write its record
     and wall time (s) there atomically. Returns the record (without the wall time)."""
     p = Path(path)
-    if p.is_file():
-        try:
-            return json.loads(p.read_text())["record"]
-        except (OSError, ValueError, KeyError, TypeError):
-            pass                                  # unreadable: run the episode again and replace it
-    t0 = time.perf_counter()
+    rec = cached_record(p)
+    if rec is not None:
+        return rec
+    t0 = time.perf_counter()                      # none, or unreadable: run the episode (again) and replace it
     rec = run_one(agent, ckpt, speed, seed, s)
     p.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(p, {"record": rec, "wall_s": round(time.perf_counter() - t0, 3)})
@@ -337,7 +360,7 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
 
         paths = [Path(cache_dir) / f"{t[0]}@{t[2]:g}x" / f"seed{t[3]}-{h[:16]}.json"
                  for t, h in zip(tasks, episode_keys(tasks, settings))]
-        cached = sum(p.is_file() for p in paths)
+        cached = sum(cached_record(p) is not None for p in paths)
         if cached:
             print(f"intercept-bench: {cached} of {len(tasks)} episodes from {cache_dir}", file=sys.stderr)
         recs = run_parallel(run_cached, [(str(p), *t) for p, t in zip(paths, tasks)], workers, desc)

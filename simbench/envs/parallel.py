@@ -15,19 +15,26 @@ def run_parallel(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int,
     from tqdm import tqdm
 
     bar = tqdm(total=len(tasks), desc=progress or "", unit="task", disable=progress is None, dynamic_ncols=True)
-    if workers <= 1:
-        out = []
-        for t in tasks:
-            out.append(fn(*t))
-            bar.update()
+    try:
+        if workers <= 1:
+            out = []
+            for t in tasks:
+                out.append(fn(*t))
+                bar.update()
+            return out
+        return _run_pool(fn, tasks, workers, bar)
+    finally:
         bar.close()
-        return out
+
+
+def _run_pool(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int, bar: Any) -> list[Any]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from simbench.generate.backends import _worker_init
 
     ctx = multiprocessing.get_context("spawn")
+    futs: list = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
                              initargs=(os.getpid(),)) as ex:
         try:
@@ -35,7 +42,6 @@ def run_parallel(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int,
             for f in as_completed(futs):
                 f.result()                       # the first failure stops the run
                 bar.update()
-            bar.close()
             return [f.result() for f in futs]
         except BaseException:
             for f in futs:

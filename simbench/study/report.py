@@ -255,8 +255,9 @@ def _targets_section(rows: dict, speeds: list[float], meta: dict[str, Any], unc:
     if meta.get("preset") not in TARGET_PRESETS:
         return []
     lines = ["", "## Targets", "",
-             "Thresholds are met by the point value; differences are met when their whole 95 % interval lies "
-             "above 0.", "", "| Target | Value [95 % interval] | Verdict |", "|---|---:|---|"]
+             "Thresholds are met by the point value; differences (the mean of the paired bootstrap replicates, as "
+             "in the differences section) are met when their whole 95 % interval lies above 0.", "",
+             "| Target | Value [95 % interval] | Verdict |", "|---|---:|---|"]
     for text, kind, what, which, thr in TARGETS:
         k = _speed_key(speeds, which)
         v, ci = (None, None) if k is None else _target_value(rows, speeds, unc, kind, what, k)
@@ -267,7 +268,7 @@ def _targets_section(rows: dict, speeds: list[float], meta: dict[str, Any], unc:
         cell = f"{v:+.{digits}f}" if kind == "diff" else f"{v:.{digits}f}"
         cell += "" if not ci else f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
         if kind == "diff":
-            verdict = "met" if ci and ci[0] > thr else "missed"
+            verdict = "not measured (no interval)" if not ci else ("met" if ci[0] > thr else "missed")
         else:
             verdict = "met" if v >= thr else "missed"
             if ci and ci[0] < thr <= ci[1]:
@@ -302,7 +303,10 @@ def rewrite_table(out: Path) -> str:
         rows, speeds, meta = record["rows"], record["speeds"], record["meta"]
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise InputError(f"{path}: not a study record ({e})") from None
-    text = table_md(rows, speeds, meta, record.get("uncertainty"))
+    try:
+        text = table_md(rows, speeds, meta, record.get("uncertainty"))
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise InputError(f"{path}: incomplete study record ({type(e).__name__}: {e})") from None
     atomic_write_bytes(Path(out) / "table.md", text.encode())
     return text
 

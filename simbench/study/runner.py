@@ -243,7 +243,11 @@ def _models(run: _Run) -> dict[str, Path]:
     """Stage 2: every model's checkpoint — trained and exported slim (``--train``), or the shipped ones."""
     run.runs_dir = run.data_root / runs_dirname(run.preset)
     if not run.train:
-        return {spec.name: _checkpoint_for(run.preset, spec, run.ckpt_dir) for spec in run.models}
+        # the scored models must be there; an unscored extra (the ego-stabilised ChronoFuse) is passed on if present
+        extras = [m for m in run.models if m not in scored(run.models)
+                  and (run.ckpt_dir / run.preset.ckpt_file(m.name)).is_file()]
+        return {spec.name: _checkpoint_for(run.preset, spec, run.ckpt_dir) for spec in run.models
+                if spec in scored(run.models) or spec in extras}
     handed_on = train_all(run.preset, run.train_dir, run.runs_dir, run.progress, run.models)
     return {spec.name: export_slim(handed_on[spec.name], run.ckpt_dir / run.preset.ckpt_file(spec.name))
             for spec in run.models}
@@ -403,7 +407,7 @@ def run_study(preset: StudyPreset, speeds: list[float], out: Path, train: bool =
     if preset.threads is not None:
         torch.set_num_threads(int(preset.threads))
     if not train:
-        for spec in run.models:  # fail before any work
+        for spec in scored(run.models):  # fail before any work (unscored extras are optional)
             _checkpoint_for(preset, spec, run.ckpt_dir)
     elif preset.pretrain_init_1x or preset.pretrain_init_mix:
         _inits(preset)  # a missing initialisation fails before any work

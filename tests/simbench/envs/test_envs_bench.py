@@ -140,7 +140,7 @@ def test_an_interrupted_run_resumes_from_its_episode_files(tmp_path, capsys):
     capsys.readouterr()
     _bench(tmp_path, "res")
     err = capsys.readouterr().err
-    assert "5 of 6 episodes from" in err and "episodes' own wall time summed" in err
+    assert "4 of 6 episodes from" in err and "episodes' own wall time summed" in err
     assert all(f.stat().st_mtime_ns == t for f, t in kept.items()) and files[0].is_file()
     assert json.loads(files[1].read_text())["record"]["seed"] in (0, 1)
     assert (out / "results.json").read_bytes() == (fresh / "results.json").read_bytes()
@@ -161,6 +161,14 @@ def test_episode_keys_change_with_what_decides_an_episode(tmp_path):
     assert episode_keys(tasks, dataclasses.replace(s, duration_s=0.4))[0] != keys[0]
     ck.write_bytes(b"weights b")                   # other weights at the same path: another episode
     assert episode_keys(tasks, s)[4] != keys[4]
+    scene = tmp_path / "scene.yaml"                # an edited scene file under the same name: another episode
+    from simbench.resources import scenes_dir
+    text = (scenes_dir() / "intercept.yaml").read_text()
+    scene.write_text(text)
+    s2 = dataclasses.replace(s, scene=str(scene))
+    k2 = episode_keys(tasks, s2)
+    scene.write_text(text.replace("hfov_deg: 25.0", "hfov_deg: 30.0"))
+    assert episode_keys(tasks, s2) != k2
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
