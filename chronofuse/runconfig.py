@@ -45,6 +45,8 @@ class TrainConfig:
             (`ModelConfig.partition_size`), so a model trained on crops (`train_crop`) attends over the same
             partitions on whole frames; None (default; configs written before the field): RVT's rule, a partition
             that grows with the input size.
+        fpn_in_stages: the encoder stages the PAFPN reads (`ModelConfig.fpn_in_stages`): (2, 3, 4), RVT's head at
+            strides 8/16/32 px (default; configs written before the field), or (1, 2, 3), a head at 4/8/16 px.
         fusion_init: the fusion module's initialisation (``paper`` | ``gate``, `chronofuse.models.fusion`).
         fusion_warmup_steps: the first steps of the run train only the fusion module (encoder, PAFPN and head
             frozen), so the future targets must be reached through it; then everything trains.
@@ -83,6 +85,7 @@ class TrainConfig:
     fusion_warmup_steps: int = 0
     partition_split_32: int = 2
     partition_size: tuple[int, int] | None = None
+    fpn_in_stages: tuple[int, int, int] = (2, 3, 4)
     data: DataConfig = field(default_factory=DataConfig)
     steps: int = 1000
     batch_size: int = 8
@@ -151,6 +154,12 @@ class TrainConfig:
         if part is not None and not (isinstance(part, (tuple, list)) and len(part) == 2
                                      and all(isinstance(v, int) and v >= 1 for v in part)):
             raise InputError(f"train: partition_size must be (ph, pw), two positive integers, got {part!r}")
+        from chronofuse.models.config import FPN_IN_STAGES
+        stages = self.fpn_in_stages
+        if not isinstance(stages, (tuple, list)) or tuple(stages) not in FPN_IN_STAGES \
+                or not all(type(v) is int for v in stages):
+            raise InputError(f"train: fpn_in_stages must be one of {', '.join(map(str, FPN_IN_STAGES))}, "
+                             f"got {stages!r}")
         crop = self.train_crop
         if crop is not None and not (isinstance(crop, (tuple, list)) and len(crop) == 2
                                      and all(isinstance(v, int) and v >= 1 for v in crop)):
@@ -164,6 +173,8 @@ class TrainConfig:
         over: dict[str, Any] = {"partition_split_32": self.partition_split_32, "fusion_init": self.fusion_init}
         if self.partition_size is not None:
             over["partition_size"] = tuple(self.partition_size)
+        if tuple(self.fpn_in_stages) != (2, 3, 4):
+            over["fpn_in_stages"] = tuple(self.fpn_in_stages)
         return over
 
     @classmethod
@@ -172,7 +183,7 @@ class TrainConfig:
         kw = {k: v for k, v in d.items() if k in known}
         if isinstance(kw.get("data"), dict):
             kw["data"] = DataConfig.from_dict(kw["data"])
-        for name in ("train_crop", "partition_size"):
+        for name in ("train_crop", "partition_size", "fpn_in_stages"):
             if isinstance(kw.get(name), list):  # a JSON round trip (config.json)
                 kw[name] = tuple(kw[name])
         return cls(**kw)

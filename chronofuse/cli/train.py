@@ -55,6 +55,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "so a model trained on --train-crop crops attends over the same partitions on whole frames; "
                         "inputs are then padded to multiples of 32 x lcm(W, H) px. Default: RVT's rule (the padded "
                         "input / (32 x --partition-split) per side)")
+    m.add_argument("--fpn-stages", type=int, nargs=3, default=list(_T.fpn_in_stages), metavar="S",
+                   help="encoder stages the PAFPN reads, one detection level each: 2 3 4 (RVT's, levels at strides "
+                        "8/16/32 px; default) or 1 2 3 (levels at 4/8/16 px, a finer head for small objects; stage 4 "
+                        "is not built). Stored in the checkpoint")
     m.add_argument("--fusion-init", default=_T.fusion_init, choices=["paper", "gate"],
                    help="fusion module initialisation: paper (BN γ = β = 0) or gate (F + α·R, α = 0; default paper)")
     o = p.add_argument_group("optimisation")
@@ -109,7 +113,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                        partition_split_32=args.partition_split, data=data, steps=args.steps,
                        batch_size=args.batch_size, seq_len=args.seq_len, lr=args.lr, weight_decay=args.weight_decay,
                        clip_grad=args.clip_grad, stream_fraction=args.stream_fraction, augment=not args.no_augment,
-                       train_crop=crop, partition_size=part,
+                       train_crop=crop, partition_size=part, fpn_in_stages=tuple(args.fpn_stages),
                        val_every=args.val_every, val_batches=args.val_batches, ckpt_every=args.ckpt_every,
                        log_every=args.log_every, seed=args.seed, threads=args.threads, device=args.device,
                        init=args.init, fusion_init=args.fusion_init, fusion_lr_mult=args.fusion_lr_mult,

@@ -4,7 +4,8 @@ The `tiny`/`small`/`base` presets are RVT's (Gehrig & Scaramuzza, CVPR 2023, `co
 and `config/experiment/*/{tiny,small}.yaml`): embed dim 32/48/64, stage dims embed·(1, 2, 4, 8), one MaxViT block
 (window + grid attention) per stage, head dim 32 (small: 24), MLP ratio 4 (GELU, not gated), LayerScale 1e-5,
 overlapping conv downsampling + LayerNorm, plain 1×1-conv LSTM per stage, YOLOX PAFPN over stages 2–4 with depth
-0.33/0.33/0.67, YOLOX head width = stage-4 dim / 1024 (hidden = 2·embed dim). `nano` is ours: embed dim 16, for CPU.
+0.33/0.33/0.67, YOLOX head width = 256 · stage-4 dim / 1024 (hidden = 2·embed dim). `nano` is ours: embed dim 16,
+for CPU. `fpn_in_stages` (1, 2, 3) is ours too: a finer pyramid (`FPN_IN_STAGES`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,11 @@ VARIANTS: dict[str, tuple[bool, bool, bool]] = {
     "chronofuse-nores": (True, True, False),   # fusion without identity path, F~ = R
 }
 
+#: the encoder stages the PAFPN may read (`ModelConfig.fpn_in_stages`), one pyramid level each: RVT's (2, 3, 4), levels
+#: at strides 8/16/32 px with the default stem (the default), or (1, 2, 3), levels at 4/8/16 px: a head one octave
+#: finer for small objects (stage 4 is then not built)
+FPN_IN_STAGES: tuple[tuple[int, int, int], ...] = ((2, 3, 4), (1, 2, 3))
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -32,6 +38,10 @@ class ModelConfig:
     stage, so H and W must be multiples of 32·partition_split_32 (the model pads to that, see
     `Detector.input_size_multiple`). A fixed (ph, pw) instead needs H, W multiples of 32·ph, 32·pw.
     `fusion_init`: initialisation of the Cross-Time Fusion Module, ``paper`` or ``gate`` (`chronofuse.models.fusion`).
+    `fpn_in_stages`: the encoder stages whose maps the PAFPN reads, one pyramid level each (`FPN_IN_STAGES`): RVT's
+    (2, 3, 4) (levels at strides 8/16/32 px, the default) or (1, 2, 3) (strides 4/8/16 px). The encoder builds the
+    stages up to the last one read (`num_stages`), the head keeps the default width (256 · stage-4 dim / 1024), and
+    the input size multiple stays the stride-32 one, so stages 1–3 attend over the same partitions either way.
     """
 
     input_channels: int = 20
@@ -65,8 +75,12 @@ class ModelConfig:
                 raise ValueError(f"ModelConfig: stage dim {d} not a multiple of dim_head {self.dim_head}")
         if self.fusion_init not in ("paper", "gate"):
             raise ValueError(f"ModelConfig: fusion_init must be 'paper' or 'gate', got {self.fusion_init!r}")
-        if tuple(self.fpn_in_stages) != (2, 3, 4):
-            raise ValueError("ModelConfig: the PAFPN consumes stages (2, 3, 4)")
+        stages = self.fpn_in_stages
+        if not isinstance(stages, (tuple, list)) or not all(type(v) is int for v in stages) \
+                or tuple(stages) not in FPN_IN_STAGES:
+            raise ValueError(f"ModelConfig: fpn_in_stages must be one of {', '.join(map(str, FPN_IN_STAGES))}, "
+                             f"got {stages!r}")
+        object.__setattr__(self, "fpn_in_stages", tuple(stages))
 
     def to_dict(self) -> dict:
         """Plain-typed fields (lists for tuples), as stored in checkpoints (`model_info["config"]`)."""
@@ -89,13 +103,35 @@ class ModelConfig:
 
     @property
     def strides(self) -> tuple[int, ...]:
-        """Stride (input px per feature px) of each stage: 4, 8, 16, 32 with the default stem."""
+        """Stride (input px per feature px) of each of the 4 stages: 4, 8, 16, 32 with the default stem (also where
+        fewer are built: the stride-32 one sets `input_size_multiple`)."""
         s = self.stem_patch_size
         return (s, 2 * s, 4 * s, 8 * s)
 
     @property
+    def num_stages(self) -> int:
+        """Encoder stages built and run: up to the last one the PAFPN reads (4 by default, 3 for (1, 2, 3))."""
+        return max(self.fpn_in_stages)
+
+    @property
+    def level_strides(self) -> tuple[int, ...]:
+        """Stride (input px per feature px) of each pyramid level, finest first: 8, 16, 32 by default."""
+        return tuple(self.strides[s - 1] for s in self.fpn_in_stages)
+
+    @property
+    def level_channels(self) -> tuple[int, ...]:
+        """Channels of each pyramid level (= of its encoder stage): 2E, 4E, 8E by default, E, 2E, 4E for (1, 2, 3)."""
+        return tuple(self.stage_dims[s - 1] for s in self.fpn_in_stages)
+
+    @property
+    def head_width(self) -> int:
+        """Hidden channels of the YOLOX head, RVT's rule on the stage-4 dim whichever levels it reads: 256·8E/1024."""
+        return int(256 * self.stage_dims[3] / 1024)
+
+    @property
     def input_size_multiple(self) -> int:
-        """H and W are padded (bottom/right, zeros) to a multiple of this before the encoder."""
+        """H and W are padded (bottom/right, zeros) to a multiple of this (px) before the encoder: the stride-32
+        grid times the partition, whichever stages are built (every built stage's map then divides into it)."""
         if self.partition_size is None:
             return self.strides[3] * self.partition_split_32
         ph, pw = self.partition_size

@@ -1,7 +1,8 @@
 """The streaming detector: RVT encoder → YOLOX PAFPN → (Cross-Time Fusion) → YOLOX head, with explicit state.
 
 One call is one time step k: `outputs, state = model(x_k, state, is_first_k)`. The state holds the per-stage LSTM
-(h, c) and, for fusion variants, the fusion cache = the *unfused* pyramid F_k (PAFPN outputs at strides 8/16/32).
+(h, c) and, for fusion variants, the fusion cache = the *unfused* pyramid F_k (PAFPN outputs at the level strides:
+8/16/32 px by default, 4/8/16 px with `ModelConfig.fpn_in_stages` (1, 2, 3)).
 Elements flagged `is_first` start fresh: zero LSTM state and H_k = F_k (no past).
 """
 
@@ -24,8 +25,9 @@ from chronofuse.padding import pad_to_multiple
 
 @dataclass
 class DetectorState:
-    """Recurrent state after a step: `lstm` = 4 (h, c) pairs (B, C_s, H/s, W/s) for strides 4/8/16/32; `cache` =
-    the unfused pyramid F_k (3 tensors, strides 8/16/32) for fusion variants, else None."""
+    """Recurrent state after a step: `lstm` = one (h, c) pair (B, C_s, H/s, W/s) per encoder stage (4: strides
+    4/8/16/32 px; 3 with `fpn_in_stages` (1, 2, 3)); `cache` = the unfused pyramid F_k (3 tensors at
+    `Detector.level_strides`) for fusion variants, else None."""
 
     lstm: list[tuple[torch.Tensor, torch.Tensor]] | None = None
     cache: list[torch.Tensor] | None = None
@@ -76,7 +78,8 @@ class Detector(nn.Module):
     multiple of `input_size_multiple` (64 for the presets: stride 32 × partition_split_32 2); the partition size for
     window/grid attention is (H_pad/64, W_pad/64) as in RVT, so keep one input size per model.
 
-    Output: (B, A, 5 + C) per anchor, levels stride 8, 16, 32 over the padded map (row-major):
+    Output: (B, A, 5 + C) per anchor, levels in `level_strides` order (8, 16, 32 px by default; 4, 8, 16 px with
+    `fpn_in_stages` (1, 2, 3)), row-major over the padded map within a level, A = Σ_s H_pad/s · W_pad/s:
     [cx, cy, w, h] decoded box in input px, objectness logit, C class logits.
     """
 
@@ -93,12 +96,13 @@ class Detector(nn.Module):
         self.use_l1 = False
         self.encoder = RVTEncoder(cfg)
         self.in_stages = tuple(cfg.fpn_in_stages)
-        chans = tuple(cfg.stage_dims[s - 1] for s in self.in_stages)
+        chans = cfg.level_channels
+        #: channels and strides (input px per feature px) of the pyramid levels, finest first
         self.level_channels = chans
-        self.level_strides = tuple(cfg.strides[s - 1] for s in self.in_stages)
+        self.level_strides = cfg.level_strides
         self.fpn = PAFPN(chans, cfg.fpn_depth, cfg.depthwise)
         self.fusion = CrossTimeFusion(chans, residual=residual, init=cfg.fusion_init) if self.uses_fusion else None
-        self.head = YOLOXHead(cfg.num_classes, chans, self.level_strides, cfg.depthwise)
+        self.head = YOLOXHead(cfg.num_classes, chans, self.level_strides, cfg.depthwise, hidden=cfg.head_width)
         self._anchor_hw: dict[int, tuple[int, int]] = {}
 
     # ------------------------------------------------------------------ geometry

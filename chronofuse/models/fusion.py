@@ -42,7 +42,8 @@ class LevelProjection(nn.Module):
 
 
 class CrossTimeFusion(nn.Module):
-    """The module of the docstring above over the levels' `channels` (strides 8/16/32)."""
+    """The module of the docstring above over the levels' `channels` (one per pyramid level, finest first:
+    `Detector.level_channels`, at strides 8/16/32 px by default, 4/8/16 px with `fpn_in_stages` (1, 2, 3))."""
 
     def __init__(self, channels: tuple[int, ...], residual: bool = True, init: str = "paper") -> None:
         super().__init__()

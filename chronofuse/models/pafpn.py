@@ -1,7 +1,9 @@
-"""YOLOX PAFPN (Ge et al., "YOLOX: Exceeding YOLO Series in 2021") over encoder stages 2–4, as used by RVT.
+"""YOLOX PAFPN (Ge et al., "YOLOX: Exceeding YOLO Series in 2021") over three consecutive encoder stages.
 
-Outputs the pyramid F = (P3, P4, P5) at strides 8/16/32 with the input channels of those stages (2E, 4E, 8E for
-embed dim E). This pyramid is what the Cross-Time Fusion Module fuses and what the head consumes.
+RVT's: stages 2–4 → the pyramid F = (P3, P4, P5) at strides 8/16/32 px with the channels of those stages (2E, 4E, 8E
+for embed dim E). With `ModelConfig.fpn_in_stages` (1, 2, 3): stages 1–3 → levels at strides 4/8/16 px with E, 2E,
+4E channels (the same layers, YOLOX's names kept). Each level has twice the stride of the previous one. This pyramid
+is what the Cross-Time Fusion Module fuses and what the head consumes.
 """
 
 from __future__ import annotations
@@ -72,7 +74,8 @@ def _up2(x: torch.Tensor) -> torch.Tensor:
 
 
 class PAFPN(nn.Module):
-    """Top-down then bottom-up path aggregation over (C3, C4, C5) → (P3, P4, P5) with the same channels."""
+    """Top-down then bottom-up path aggregation over three maps (finest first, strides s, 2s, 4s; YOLOX's
+    C3, C4, C5) → three levels (P3, P4, P5) of the same channels and strides."""
 
     def __init__(self, in_channels: tuple[int, int, int], depth: float, depthwise: bool = False) -> None:
         super().__init__()

@@ -1,7 +1,8 @@
 """RVT recurrent encoder (Gehrig & Scaramuzza, "Recurrent Vision Transformers for Object Detection with Event
 Cameras", CVPR 2023), written from the paper and its public configuration.
 
-Four stages with strides 4/8/16/32. Each stage: overlapping strided conv (kernel 2·f−1, no bias) + LayerNorm
+Four stages with strides 4/8/16/32 px (the first `ModelConfig.num_stages` are built: 3 when the PAFPN reads stages
+1–3). Each stage: overlapping strided conv (kernel 2·f−1, no bias) + LayerNorm
 (channels-last) → `num_blocks` MaxViT blocks (window attention then grid attention, each with pre-norm MHSA and MLP,
 both LayerScaled residuals) → a 1×1-conv LSTM (RVT's `DWSConvLSTM2d` with `dws_conv=False`) whose hidden state is
 the stage output and the next stage's input. Tensors are NCHW between stages.
@@ -144,8 +145,8 @@ class RVTStage(nn.Module):
 
 
 class RVTEncoder(nn.Module):
-    """G: (B, C_in, H, W) with H, W multiples of `cfg.input_size_multiple` → four stage maps (stage output = LSTM h)
-    and the new per-stage LSTM states."""
+    """G: (B, C_in, H, W) with H, W multiples of `cfg.input_size_multiple` → `cfg.num_stages` stage maps (stage
+    output = LSTM h; 4 by default) and the new per-stage LSTM states."""
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
@@ -153,7 +154,7 @@ class RVTEncoder(nn.Module):
         dims = cfg.stage_dims
         dim_in = cfg.input_channels
         stages = []
-        for i, (dim, nb) in enumerate(zip(dims, cfg.num_blocks)):
+        for i, (dim, nb) in enumerate(zip(dims[:cfg.num_stages], cfg.num_blocks)):
             stages.append(RVTStage(dim_in, dim, cfg.stem_patch_size if i == 0 else 2, nb, cfg))
             dim_in = dim
         self.stages = nn.ModuleList(stages)

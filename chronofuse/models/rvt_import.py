@@ -23,7 +23,9 @@ and ``qkv.bias`` are permuted on import (`qkv_permutation`) and back on export. 
 shapes (RVT-small uses 24, the others 32): it comes from the size preset.
 
 RVT's Gen1 experiments set ``partition_split_32: 1`` (attention partition (8, 10) at 256×320), its 1 Mpx ones keep
-the default 2: pass the one the checkpoint was trained with (`ModelConfig.partition_split_32`).
+the default 2: pass the one the checkpoint was trained with (`ModelConfig.partition_split_32`). RVT's PAFPN reads
+stages 2–4: a model with another `ModelConfig.fpn_in_stages` has no RVT counterpart, and both directions refuse it
+(`RVT_FPN_IN_STAGES`).
 """
 
 from __future__ import annotations
@@ -47,6 +49,9 @@ if TYPE_CHECKING:
 
 #: prefix of the detector's keys in RVT's Lightning checkpoints (`modules/detection.py`: ``self.mdl``)
 RVT_MODULE_PREFIX = "mdl."
+#: the encoder stages RVT's PAFPN reads (``fpn.in_stages``: 2, 3, 4), the only `ModelConfig.fpn_in_stages` with an RVT
+#: counterpart
+RVT_FPN_IN_STAGES = (2, 3, 4)
 
 # (RVT pattern, our replacement) applied in order to the key without the module prefix
 _RVT_TO_OURS: list[tuple[re.Pattern, Any]] = [
@@ -178,6 +183,7 @@ def convert_rvt_state_dict(state_dict: Any, dim_head: int) -> dict[str, torch.Te
 def to_rvt_state_dict(model: torch.nn.Module, prefix: str = RVT_MODULE_PREFIX) -> dict[str, torch.Tensor]:
     """Our detector's tensors in RVT's names and qkv layout, each key prefixed with `prefix` (RVT's Lightning
     ``state_dict``: ``mdl.``). The Cross-Time Fusion Module has no RVT counterpart and is left out."""
+    _require_rvt_pyramid(model.config)
     dim_head = int(model.config.dim_head)
     out: dict[str, torch.Tensor] = {}
     for k, v in model.state_dict().items():
@@ -189,6 +195,13 @@ def to_rvt_state_dict(model: torch.nn.Module, prefix: str = RVT_MODULE_PREFIX) -
             v = v[inv]
         out[prefix + rk] = v.detach().clone()
     return out
+
+
+def _require_rvt_pyramid(cfg: ModelConfig) -> None:
+    """InputError unless the PAFPN reads RVT's stages (`RVT_FPN_IN_STAGES`)."""
+    if tuple(cfg.fpn_in_stages) != RVT_FPN_IN_STAGES:
+        raise InputError(f"RVT interop: RVT's PAFPN reads stages {RVT_FPN_IN_STAGES}; a model with fpn_in_stages "
+                         f"{tuple(cfg.fpn_in_stages)} has no RVT counterpart")
 
 
 def _expected_shapes(cfg: ModelConfig, variant: str) -> dict[str, tuple[int, ...]]:
@@ -229,7 +242,8 @@ def from_rvt_state_dict(state_dict: Any, size: str, partition_split_32: int = 2,
 
     Returns the model in training mode, like `build_model`; call ``.eval()`` before inference.
     Raises `InputError` (one line, naming the key) for a key that is not part of RVT's detector, a detector key the
-    checkpoint lacks, or a shape that does not fit `size` (saying which preset it fits, if any).
+    checkpoint lacks, or a shape that does not fit `size` (saying which preset it fits, if any); and for an
+    ``fpn_in_stages`` override other than RVT's (2, 3, 4).
     """
     from chronofuse.models.config import get_config
     from chronofuse.models.detector import Detector
@@ -245,6 +259,10 @@ def from_rvt_state_dict(state_dict: Any, size: str, partition_split_32: int = 2,
     overrides.setdefault("input_channels", int(stem.shape[1]))
     try:
         cfg = get_config(size, num_classes, partition_split_32=partition_split_32, **overrides)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    _require_rvt_pyramid(cfg)
+    try:
         model = Detector(cfg, variant=variant, size=size)
     except ValueError as exc:
         raise InputError(str(exc)) from None

@@ -1,8 +1,9 @@
-"""YOLOX decoupled head (as in RVT: hidden width = 256 · C5/1024).
+"""YOLOX decoupled head (as in RVT: hidden width = 256 · C5/1024, `ModelConfig.head_width`).
 
 Per level: 1×1 stem → two 3×3 convs → class logits; two 3×3 convs → box (4) and objectness (1). Output is the
-concatenation over levels (stride 8 first, row-major within a level) of (B, A, 5 + C) rows
-[cx, cy, w, h (decoded, input px), objectness logit, class logits]: cx = (u + gx)·s, w = exp(v)·s.
+concatenation over levels (in the order of `strides`, finest first: 8/16/32 px by default, row-major within a
+level) of (B, A, 5 + C) rows [cx, cy, w, h (decoded, input px), objectness logit, class logits]: cx = (u + gx)·s,
+w = exp(v)·s for stride s px.
 """
 
 from __future__ import annotations
@@ -29,11 +30,15 @@ def anchor_grid(level_hw: list[tuple[int, int]], strides: tuple[int, ...], devic
 
 class YOLOXHead(nn.Module):
     def __init__(self, num_classes: int, in_channels: tuple[int, ...], strides: tuple[int, ...] = (8, 16, 32),
-                 depthwise: bool = False, prior_prob: float = 0.01) -> None:
+                 depthwise: bool = False, prior_prob: float = 0.01, hidden: int | None = None) -> None:
+        """`in_channels`, `strides` (px): one per level, finest first; `hidden`: the head width (None: YOLOX's
+        256 · in_channels[-1] / 1024)."""
         super().__init__()
+        if len(in_channels) != len(strides):
+            raise ValueError(f"YOLOXHead: {len(in_channels)} levels of channels, {len(strides)} strides")
         self.num_classes = num_classes
         self.strides = tuple(strides)
-        hidden = int(256 * in_channels[-1] / 1024)
+        hidden = int(256 * in_channels[-1] / 1024) if hidden is None else int(hidden)
         conv = make_conv(depthwise)
         self.stems = nn.ModuleList([BaseConv(c, hidden, 1) for c in in_channels])
         self.cls_convs = nn.ModuleList([nn.Sequential(conv(hidden, hidden, 3), conv(hidden, hidden, 3))
