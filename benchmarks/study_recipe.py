@@ -1,6 +1,7 @@
 """Probes that set the study's recipe, measured on validation data only (never on the test set).
 
-Two questions, each answered at equal compute (same steps, batch, sequence length, resolution and model):
+Three questions, the first two answered at equal compute (same steps, batch, sequence length, resolution and model),
+the third per unit of compute:
 
 1. **Object size** — does a narrower lens (larger boxes at the same sensor, model and cost) raise zero-delay sAP and
    sAP75? RVT trained from scratch on observation targets (the study's shared initialisation recipe) for
@@ -11,12 +12,24 @@ Two questions, each answered at equal compute (same steps, batch, sequence lengt
    recipe, for each candidate of `FUSION_CANDIDATES` (the paper's init with and without a fusion-only warm-up over
    the first half, the gated init) next to FT-only; validation sAP at Δ with and without the past
    (``val_sAP_nopast``: the cached pyramid replaced by the present one) every ``--fusion-every`` steps.
+3. **Head stride** (``--only head``; not part of the default call) — does a finer head (levels at strides 4/8/16 px,
+   `chronofuse.models.ModelConfig.fpn_in_stages` (1, 2, 3)) beat the default one (8/16/32 px) per unit of compute?
+   RVT from scratch on observation targets, as the size probe, at the study scene's own lens, for ``--head-steps``
+   with each head (`HEADS`), same batch, sequence length and steps; validation sAP, sAP50, sAP75 at Δ = 0 every
+   ``--head-every`` steps, and each run's training step time (s/step: the median over its log rows of the optimizer
+   steps' wall time, validation excluded; the two runs train at the same time in one-thread processes, so they see
+   the same load). Writes ``recipe-head.md``, ``recipe-head.json``, ``recipe-head.png`` (the size and fusion
+   records stay as they are).
 
 Every run is a `chronofuse.train` run built by `simbench.study.models.train_config` (the study's own recipe), two at
 a time in one-thread processes, resumable (rerunning the command skips finished runs). Writes ``recipe.md``,
 ``recipe.json`` and ``recipe.png`` to ``--out``.
 
     .venv/bin/python benchmarks/study_recipe.py --out results/robustness/recipe --data-root data/recipe
+    .venv/bin/python benchmarks/study_recipe.py --only head --out results/robustness/recipe --data-root data/recipe
+    # a dry run of the head probe's wiring on any 1x dataset (e.g. chronofuse.data.synthetic's toy one):
+    .venv/bin/python benchmarks/study_recipe.py --only head --head-data DIR --head-steps 2 --head-every 1 \
+        --workers 1 --out OUT --data-root ROOT
 """
 
 from __future__ import annotations
@@ -26,6 +39,7 @@ import dataclasses
 import json
 import multiprocessing as mp
 import os
+import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -35,6 +49,7 @@ import yaml
 
 from chronofuse.checkpoint import read_checkpoint
 from chronofuse.fileio import atomic_write_bytes, atomic_write_json
+from chronofuse.models import get_config
 from chronofuse.train import read_log, train
 from simbench.generate import generate_dataset
 from simbench.generate.config import make_config
@@ -50,6 +65,14 @@ FUSION_CANDIDATES = (("FT-only", "ft-only", "paper", 0.0),
                      ("paper init", "chronofuse", "paper", 0.0),
                      ("paper init + warm-up", "chronofuse", "paper", 0.5),
                      ("gate init", "chronofuse", "gate", 0.0))
+#: head candidates: (name, `ModelConfig.fpn_in_stages`)
+HEADS = (("default head", (2, 3, 4)), ("stride-4 head", (1, 2, 3)))
+
+
+def study_lens() -> float:
+    """The horizontal field of view (deg) of the study scene (`get_preset("full").scene`)."""
+    base = get_preset("full").scene
+    return float(yaml.safe_load((scenes_dir() / f"{base}.yaml").read_text())["camera"]["hfov_deg"])
 
 
 def scene_for(hfov: float, root: Path) -> str:
@@ -110,19 +133,39 @@ def _run(cfg_dict: dict, out: str) -> str:
 
 
 def jobs(args: argparse.Namespace, data: dict[float, Path]) -> list[tuple[str, dict, Path]]:
-    """(group, TrainConfig dict, run folder) of every probe run."""
+    """(group, TrainConfig dict, run folder) of every run of the probes `args.only` selects (None: size and
+    fusion)."""
     out = []
-    size_preset = get_preset("full", val_sap_every=args.size_every)
-    for hfov, d in data.items():
-        cfg = train_config(size_preset, PRETRAIN_1X, d, args.size_steps)
-        out.append(("size", dataclasses.asdict(cfg), args.data_root / "runs" / f"rvt-hfov{hfov:g}"))
-    spec = {s.variant: s for s in MODELS if not s.mix}
-    for name, variant, init, warm in FUSION_CANDIDATES:
-        preset = get_preset("full", val_sap_every_finetune=args.fusion_every, fusion_init=init,
-                            fusion_warmup_steps=int(round(warm * args.fusion_steps)))
-        cfg = train_config(preset, spec[variant], data[args.hfovs[0]], args.fusion_steps, init=args.init)
-        out.append(("fusion", dataclasses.asdict(cfg), args.data_root / "runs" / name.replace(" ", "_")
-                    .replace("+", "plus")))
+    if args.only in (None, "size"):
+        size_preset = get_preset("full", val_sap_every=args.size_every)
+        for hfov, d in data.items():
+            cfg = train_config(size_preset, PRETRAIN_1X, d, args.size_steps)
+            out.append(("size", dataclasses.asdict(cfg), args.data_root / "runs" / f"rvt-hfov{hfov:g}"))
+    if args.only in (None, "fusion"):
+        spec = {s.variant: s for s in MODELS if not s.mix}
+        for name, variant, init, warm in FUSION_CANDIDATES:
+            preset = get_preset("full", val_sap_every_finetune=args.fusion_every, fusion_init=init,
+                                fusion_warmup_steps=int(round(warm * args.fusion_steps)))
+            cfg = train_config(preset, spec[variant], data[args.hfovs[0]], args.fusion_steps, init=args.init)
+            out.append(("fusion", dataclasses.asdict(cfg), args.data_root / "runs" / name.replace(" ", "_")
+                        .replace("+", "plus")))
+    if args.only == "head":
+        out += head_jobs(args, data)
+    return out
+
+
+def head_jobs(args: argparse.Namespace, data: dict[float, Path]) -> list[tuple[str, dict, Path]]:
+    """The head probe's runs: the size probe's RVT-from-scratch config on the (single) lens of `data`, one run per
+    head of `HEADS` (`TrainConfig.fpn_in_stages`), in ``runs/head-s<finest stride>-hfov<lens>`` (or
+    ``runs/head-s…-data-<folder>`` for ``--head-data``)."""
+    (hfov, d), = data.items()
+    preset = get_preset("full", val_sap_every=args.head_every)
+    tag = f"data-{d.name}" if args.head_data is not None else f"hfov{hfov:g}"
+    out = []
+    for _, stages in HEADS:
+        cfg = dataclasses.replace(train_config(preset, PRETRAIN_1X, d, args.head_steps), fpn_in_stages=stages)
+        finest = get_config(cfg.size, **cfg.model_overrides()).level_strides[0]
+        out.append(("head", dataclasses.asdict(cfg), args.data_root / "runs" / f"head-s{finest}-{tag}"))
     return out
 
 
@@ -145,6 +188,51 @@ def _size_section(args: argparse.Namespace, data: dict[float, Path], runs: list,
                      f"{100 * sides['below_8px']:.0f} % | " + " | ".join(f"{v:.2f}" for _, v in saps)
                      + f" | {float(last['val_sAP50']):.2f} | {float(last['val_sAP75']):.2f} |")
     return lines + [""]
+
+
+def step_seconds(run: Path, cfg: dict) -> float | None:
+    """Median training step time (s/step) over the log rows of `run`: batch · seq_len / ``samples_per_s``, which the
+    loop measures over the optimizer steps of each logged interval (validation excluded)."""
+    rates = [float(r["samples_per_s"]) for r in read_log(run / "log.csv") if r.get("samples_per_s")]
+    if not rates:
+        return None
+    return statistics.median(int(cfg["batch_size"]) * int(cfg["seq_len"]) / r for r in rates)
+
+
+def _head_section(args: argparse.Namespace, data: dict[float, Path], runs: list, rec: dict) -> list[str]:
+    from chronofuse.inference import load_checkpoint
+    from chronofuse.models import count_parameters
+
+    (hfov, d), = data.items()
+    sides = box_sides(d)
+    lens = None if args.head_data is not None else hfov   # --head-data: a set of unknown lens
+    rec["head_data"] = {"lens_deg": lens, "data": d.name, "box_sides": sides}
+    side_txt = "/".join("–" if sides[k] is None else f"{sides[k]:.0f}" for k in ("p10", "p50", "p90"))
+    lines = [f"## Head stride: zero-delay sAP per unit of compute (RVT from scratch, {args.head_steps} steps)", "",
+             f"Data `{d.name}` ({'--head-data' if lens is None else f'the study lens, {lens:g}°'}): box side "
+             f"P10/P50/P90 {side_txt} px.", "",
+             "| head | levels px | parameters | " + " | ".join(
+                 f"sAP@0 step {s}" for s in range(args.head_every, args.head_steps + 1, args.head_every))
+             + " | sAP50 (last) | sAP75 (last) | s/step | × default s/step | run wall s |",
+             "|---|---|---:|" + "---:|" * (args.head_steps // args.head_every + 5)]
+    base_s = None
+    for (_, cfg, run), (name, _stages) in zip(runs, HEADS):
+        model, _ = load_checkpoint(run / "last.pt")
+        saps, last = curve(run, "val_sAP"), read_log(run / "log.csv")[-1]
+        sec = step_seconds(run, cfg)
+        base_s = sec if base_s is None else base_s
+        rel = f"{sec / base_s:.2f}" if sec and base_s else "–"
+        strides = "/".join(str(s) for s in model.level_strides)
+        rec["head"][name] = {"fpn_in_stages": list(model.config.fpn_in_stages), "level_strides_px": strides,
+                             "parameters": count_parameters(model), "val_sAP": saps,
+                             "val_sAP50": last.get("val_sAP50"), "val_sAP75": last.get("val_sAP75"),
+                             "step_s": sec, "elapsed_s": last.get("elapsed_s")}
+        lines.append(f"| {name} | {strides} | {count_parameters(model):,} | "
+                     + " | ".join(f"{v:.2f}" for _, v in saps)
+                     + f" | {float(last['val_sAP50']):.2f} | {float(last['val_sAP75']):.2f} | "
+                     + ("–" if sec is None else f"{sec:.2f}") + f" | {rel} | {last.get('elapsed_s') or '–'} |")
+    return lines + ["", "s/step: median over the log rows of the optimizer steps' wall time (validation excluded); "
+                    "the runs share the machine's load, so compare them with each other only.", ""]
 
 
 def _fusion_section(args: argparse.Namespace, runs: list, rec: dict) -> list[str]:
@@ -181,15 +269,21 @@ def report(args: argparse.Namespace, data: dict[float, Path], runs: list[tuple[s
              f"generation {', '.join(str(generation_of(d)) for d in data.values())}.", ""]
     size = [r for r in runs if r[0] == "size"]
     fusion = [r for r in runs if r[0] == "fusion"]
+    head = [r for r in runs if r[0] == "head"]
     if size:
         lines += _size_section(args, data, size, rec)
     if fusion:
         lines += _fusion_section(args, fusion, rec)
+    stem = "recipe"
+    if head:
+        stem = "recipe-head"
+        rec["head"] = {}
+        lines += _head_section(args, data, head, rec)
     text = "\n".join(lines)
     args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(args.out / "recipe.md", text.encode())
-    atomic_write_json(args.out / "recipe.json", rec)
-    plot(rec, args.out / "recipe.png")
+    atomic_write_bytes(args.out / f"{stem}.md", text.encode())
+    atomic_write_json(args.out / f"{stem}.json", rec)
+    (plot_head if head else plot)(rec, args.out / f"{stem}.png")
     print(text)
     return rec
 
@@ -223,8 +317,44 @@ def plot(rec: dict, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def plot_head(rec: dict, path: Path) -> None:
+    """Validation sAP at Δ = 0 by step of each head (`recipe-head.png`)."""
+    import io
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for name, r in rec["head"].items():
+        if r["val_sAP"]:
+            ax.plot(*zip(*r["val_sAP"]), marker="o", label=f"{name} ({r['level_strides_px']} px, "
+                    f"{r['step_s'] or float('nan'):.2f} s/step)")
+    ax.set_xlabel("step")
+    ax.set_title("RVT from scratch: validation sAP at Δ = 0 by head", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _data(args: argparse.Namespace) -> dict[float, Path]:
+    """{lens: 1× set} of the selected probes: the size probe's lenses, the fusion probe's first one, the head
+    probe's study lens (or ``--head-data``)."""
+    if args.only == "head":
+        lens = study_lens()
+        if args.head_data is not None:
+            return {lens: args.head_data}
+        hfovs = [lens]
+    else:
+        hfovs = args.hfovs if args.only != "fusion" else args.hfovs[:1]
+    return ({h: data_dir(args.data_root, h) for h in hfovs} if args.report_only
+            else {h: ensure_1x(args.data_root, h, args.workers) for h in hfovs})
+
+
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("results/robustness/recipe"))
     ap.add_argument("--data-root", type=Path, default=Path("data/recipe"))
     ap.add_argument("--hfovs", type=float, nargs="+", default=[30.0, 20.0], help="lenses (deg); the first is the "
@@ -233,16 +363,24 @@ def main() -> int:
     ap.add_argument("--size-every", type=int, default=200)
     ap.add_argument("--fusion-steps", type=int, default=300)
     ap.add_argument("--fusion-every", type=int, default=100)
+    ap.add_argument("--head-steps", type=int, default=800, help="steps of each head probe run (default 800)")
+    ap.add_argument("--head-every", type=int, default=200, help="head probe: validation sAP every N steps")
+    ap.add_argument("--head-data", type=Path, default=None, metavar="DIR",
+                    help="head probe: train on this 1x dataset (speed_1x/train, speed_1x/val) instead of generating "
+                         "the study's at its lens, e.g. a toy set for a dry run")
     ap.add_argument("--init", default=str(checkpoints_dir() / "rvt_1x.pt"), help="RVT checkpoint of the fine-tunes")
     ap.add_argument("--workers", type=int, default=2, help="generation and training processes")
-    ap.add_argument("--only", choices=["size", "fusion"], default=None, help="run and report one probe")
+    ap.add_argument("--only", choices=["size", "fusion", "head"], default=None,
+                    help="run and report one probe (default: size and fusion; head runs only when named, and writes "
+                         "recipe-head.*)")
     ap.add_argument("--report-only", action="store_true", help="report the finished runs; generate and train nothing")
     args = ap.parse_args()
+    if min(args.size_steps, args.size_every, args.fusion_steps, args.fusion_every, args.head_steps,
+           args.head_every, args.workers) < 1:
+        ap.error("steps, --*-every and --workers must be >= 1")
     t0 = time.perf_counter()
-    hfovs = args.hfovs if args.only != "fusion" else args.hfovs[:1]
-    data = ({h: data_dir(args.data_root, h) for h in hfovs} if args.report_only
-            else {h: ensure_1x(args.data_root, h, args.workers) for h in hfovs})
-    runs = jobs(args, data) if args.only is None else [r for r in jobs(args, data) if r[0] == args.only]
+    data = _data(args)
+    runs = jobs(args, data)
     if not args.report_only:
         ctx = mp.get_context("spawn")
         with ProcessPoolExecutor(args.workers, mp_context=ctx, initializer=worker_init, initargs=(1,)) as pool:
