@@ -5,11 +5,15 @@ loss → backward → clipped AdamW step — on a synthetic 320×240 toy dataset
 number of torch threads. A "sample" is one input window (one batch row at one step): samples/s = B·L / s per
 iteration. Reports the median (and best: least disturbed by other processes) over the timed iterations after
 warm-up, and the share of the time spent building batches. ``--crop WxH`` trains on random crops of that size
-(`TrainConfig.train_crop`): the frames are still --width × --height, the model sees crops.
+(`TrainConfig.train_crop`): the frames are still --width × --height, the model sees crops. ``--fpn-stages 234 123``
+adds a row per PAFPN input (`ModelConfig.fpn_in_stages`: 234 = RVT's head at strides 8/16/32 px, the default; 123 =
+the stride-4 head at 4/8/16 px).
 
     .venv/bin/python benchmarks/bench_train.py                     # nano + tiny, rvt + chronofuse, B=4, L=5
     .venv/bin/python benchmarks/bench_train.py --sizes nano --iters 5 --json results/bench_train.json
     .venv/bin/python benchmarks/bench_train.py --sizes nano --height 288 --width 384 --crop 192x192
+    .venv/bin/python benchmarks/bench_train.py --sizes nano --variants rvt --height 128 --width 192 --batch-size 8 \
+        --seq-len 4 --threads 1 --fpn-stages 234 123           # stride-4 head vs default, the study's shape
 
 Numbers on a shared machine are noisy: compare rows measured in the same run (e.g. chronofuse vs rvt).
 """
@@ -37,9 +41,9 @@ from chronofuse.train import batch_loss, run_steps
 
 
 def bench(size: str, variant: str, seqs: SequenceSet, batch: int, seq_len: int, warmup: int, iters: int,
-          crop: tuple[int, int] | None = None) -> dict:
+          crop: tuple[int, int] | None = None, fpn_in_stages: tuple[int, int, int] = (2, 3, 4)) -> dict:
     torch.manual_seed(0)
-    model = build_model(size, variant, num_classes=3)
+    model = build_model(size, variant, num_classes=3, fpn_in_stages=fpn_in_stages)
     seqs.cfg.pad_multiple = model.input_size_multiple
     batcher = MixedBatcher(seqs, batch, seq_len, future=model.future_targets, seed=0, crop=crop)
     opt = torch.optim.AdamW(model.parameters(), lr=2e-4)
@@ -61,7 +65,9 @@ def bench(size: str, variant: str, seqs: SequenceSet, batch: int, seq_len: int, 
             times.append(t2 - t0)
             data_times.append(t1 - t0)
     med = statistics.median(times)
-    return {"size": size, "variant": variant, "params": count_parameters(model), "batch": batch, "seq_len": seq_len,
+    return {"size": size, "variant": variant, "fpn_in_stages": list(fpn_in_stages),
+            "level_strides_px": list(model.level_strides), "params": count_parameters(model), "batch": batch,
+            "seq_len": seq_len,
             "iter_s_median": med, "samples_per_s": batch * seq_len / med, "iter_s_min": min(times),
             "samples_per_s_best": batch * seq_len / min(times),
             "data_share": statistics.median(data_times) / med, "iters": iters,
@@ -81,6 +87,8 @@ def main() -> int:
     ap.add_argument("--iters", type=int, default=2)
     ap.add_argument("--crop", type=size_hw, default=None, metavar="WxH",
                     help="train on random WxH crops of the frames (default: whole frames)")
+    ap.add_argument("--fpn-stages", nargs="+", default=["234"], choices=["234", "123"],
+                    help="PAFPN input stages, one row each: 234 (levels at 8/16/32 px, default), 123 (4/8/16 px)")
     ap.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -90,10 +98,13 @@ def main() -> int:
         seqs = SequenceSet(open_sequences(root, split="train"), DataConfig())
         rows = []
         for size in args.sizes:
-            for variant in args.variants:
-                r = bench(size, variant, seqs, args.batch_size, args.seq_len, args.warmup, args.iters, args.crop)
+            for variant, stages in ((v, s) for v in args.variants for s in args.fpn_stages):
+                r = bench(size, variant, seqs, args.batch_size, args.seq_len, args.warmup, args.iters, args.crop,
+                          tuple(int(c) for c in stages))
                 rows.append(r)
-                print(f"{size:5s} {variant:17s} params {r['params'] / 1e6:6.3f} M  {r['samples_per_s']:7.2f} samples/s"
+                levels = "/".join(map(str, r["level_strides_px"]))
+                print(f"{size:5s} {variant:17s} levels {levels:7s} params {r['params'] / 1e6:6.3f} M  "
+                      f"{r['samples_per_s']:7.2f} samples/s"
                       f" (best {r['samples_per_s_best']:.2f}; {r['iter_s_median']:.3f} s/iter, "
                       f"B={r['batch']} L={r['seq_len']}, input {r['input_hw'][1]}x{r['input_hw'][0]}, "
                       f"data {100 * r['data_share']:.0f}%)", flush=True)
