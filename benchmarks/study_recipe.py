@@ -288,13 +288,30 @@ def report(args: argparse.Namespace, data: dict[float, Path], runs: list[tuple[s
     return rec
 
 
-def plot(rec: dict, path: Path) -> None:
-    import io
-
+def _pyplot():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    return plt
+
+
+def _finish(fig, axes, titles, path: Path) -> None:
+    """Label the step axes, then write the figure as a PNG (atomically) and close it."""
+    import io
+
+    for ax, title in zip(axes, titles):
+        ax.set_xlabel("step")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    _pyplot().close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def plot(rec: dict, path: Path) -> None:
+    fig, axes = _pyplot().subplots(1, 2, figsize=(11, 4))
     axes[0].set_visible(bool(rec["size"]))
     axes[1].set_visible(bool(rec["fusion"]))
     for hfov, r in rec["size"].items():
@@ -305,38 +322,18 @@ def plot(rec: dict, path: Path) -> None:
             line, = axes[1].plot(*zip(*r["val_sAP"]), marker="o", label=name)
             if r["val_sAP_nopast"]:
                 axes[1].plot(*zip(*r["val_sAP_nopast"]), ls=":", marker="x", color=line.get_color())
-    for ax, title in zip(axes, ("RVT from scratch: validation sAP at Δ = 0", "fine-tunes: validation sAP at Δ "
-                                "(dotted: @no-past)")):
-        ax.set_xlabel("step")
-        ax.set_title(title, fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    _finish(fig, axes, ("RVT from scratch: validation sAP at Δ = 0", "fine-tunes: validation sAP at Δ "
+                        "(dotted: @no-past)"), path)
 
 
 def plot_head(rec: dict, path: Path) -> None:
     """Validation sAP at Δ = 0 by step of each head (`recipe-head.png`)."""
-    import io
-
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(5.5, 4))
+    fig, ax = _pyplot().subplots(figsize=(5.5, 4))
     for name, r in rec["head"].items():
         if r["val_sAP"]:
             ax.plot(*zip(*r["val_sAP"]), marker="o", label=f"{name} ({r['level_strides_px']} px, "
                     f"{r['step_s'] or float('nan'):.2f} s/step)")
-    ax.set_xlabel("step")
-    ax.set_title("RVT from scratch: validation sAP at Δ = 0 by head", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    _finish(fig, [ax], ["RVT from scratch: validation sAP at Δ = 0 by head"], path)
 
 
 def _data(args: argparse.Namespace) -> dict[float, Path]:
