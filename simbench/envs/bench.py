@@ -213,16 +213,16 @@ def env_defaults() -> dict[str, Any]:
 def code_id() -> str:
     """The code's identity for the episode cache: the git commit of a clean checkout, else (uncommitted changes, or
     an installed package) the commit or ``no-git`` plus a hash of every ``.py`` file of chronofuse and simbench."""
-    import chronofuse
-    import simbench
+    from importlib.util import find_spec
+
     from simbench.generate.dataset import git_commit
 
     commit = git_commit()
     if commit and not commit.endswith("-dirty"):
         return commit
     h = hashlib.sha256()
-    for pkg in (chronofuse, simbench):
-        root = Path(pkg.__file__).parent
+    for pkg in ("chronofuse", "simbench"):
+        root = Path(find_spec(pkg).origin).parent
         for f in sorted(root.rglob("*.py")):
             h.update(f.relative_to(root.parent).as_posix().encode())
             h.update(f.read_bytes())
