@@ -32,6 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="split fractions summing to 1 (default: 0.8 0.1 0.1)")
     p.add_argument("--dvs", default="clean", help="DVS preset (default clean, the env's)")
     p.add_argument("--scene", default="intercept", help="scene name or YAML (default intercept)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
                         noise_tau_s=float(args.noise_tau), splits=tuple(float(s) for s in args.splits),
                         dvs=str(args.dvs), scene=str(args.scene))
     t0 = time.perf_counter()
-    rec = record_rollouts(cfg, args.out, workers=args.workers)
+    rec = record_rollouts(cfg, args.out, workers=args.workers, progress=not args.no_progress)
     st = rec.get("stats") or {}
     print(json.dumps({"out": str(args.out), "rollouts": st.get("rollouts"), "bytes": st.get("total_bytes"),
                       "config_sha256": rec["config_sha256"], "wall_s": round(time.perf_counter() - t0, 1)}))

@@ -299,8 +299,10 @@ def _record(config: RolloutConfig, jobs: list[dict], complete: bool, out: Path) 
             "complete": complete, "stats": stats}
 
 
-def record_rollouts(config: RolloutConfig, out: str | Path, workers: int = 1) -> dict[str, Any]:
-    """Record (or resume) the rollout dataset of `config` under `out`; returns the ``dataset.json`` record."""
+def record_rollouts(config: RolloutConfig, out: str | Path, workers: int = 1,
+                    progress: bool = False) -> dict[str, Any]:
+    """Record (or resume) the rollout dataset of `config` under `out`; returns the ``dataset.json`` record.
+    `progress`: a progress bar on stderr over the episodes still to record."""
     from simbench.envs.parallel import run_parallel
     from simbench.generate.dataset import DATASET_JSON, check_request, locked_output, read_dataset_json
     from simbench.generate.pipeline import is_complete
@@ -316,7 +318,8 @@ def record_rollouts(config: RolloutConfig, out: str | Path, workers: int = 1) ->
         if read_dataset_json(out) is None or todo:
             atomic_write_json(out / DATASET_JSON, _record(config, jobs, False, out))
         order = sorted(todo, key=lambda j: (-j["speed"], j["index"]))
-        run_parallel(run_rollout_job, [(config, j, str(out)) for j in order], int(workers))
+        run_parallel(run_rollout_job, [(config, j, str(out)) for j in order], int(workers),
+                     "intercept-rollouts" if progress else None)
         for j in jobs:  # sequences recorded before the future-labels file existed get it; none is rewritten
             _future_labels(config, out / j["rel_dir"])
         rec = _record(config, jobs, True, out)

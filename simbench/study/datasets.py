@@ -43,7 +43,8 @@ def ensure_dataset(root: Path, preset: StudyPreset, part: str, speeds: tuple[flo
     if preset.source == "rollouts":
         from simbench.envs.rollouts import record_rollouts
 
-        return out, record_rollouts(rollout_config(preset, part, speeds), out, workers=preset.workers)
+        return out, record_rollouts(rollout_config(preset, part, speeds), out, workers=preset.workers,
+                                    progress=progress)
     spec = _spec(preset, part)
     cfg = make_config(scene=preset.scene, speeds=speeds, sequences=spec.sequences, duration_s=spec.duration_s,
                       splits=spec.splits, resolution=preset.resolution, seed=spec.seed, dvs=preset.dvs,
