@@ -251,39 +251,26 @@ def episode_keys(tasks: list[tuple], settings: BenchSettings) -> list[str]:
     return keys
 
 
-def cached_record(path: Path) -> dict[str, Any] | None:
-    """The episode record of the episode file `path`, None when it is missing or unreadable."""
+def read_episode(path: Path) -> dict[str, Any] | None:
+    """The episode file `path` (``{"record": run_one's record, "wall_s": what the episode took}``), None when it is
+    missing or unreadable."""
     try:
-        rec = json.loads(Path(path).read_text())["record"]
-    except (OSError, ValueError, KeyError, TypeError):
+        entry = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
         return None
-    return rec if isinstance(rec, dict) else None
+    ok = isinstance(entry, dict) and isinstance(entry.get("record"), dict)
+    return entry if ok else None
 
 
-def run_cached(path: str, agent: str, ckpt: str | None, speed: float, seed: int, s: BenchSettings
-               ) -> dict[str, Any]:
-    """`run_one` through the episode file `path`: read it when it exists, else run the episode and write its record
-    and wall time (s) there atomically. Returns the record (without the wall time)."""
-    p = Path(path)
-    rec = cached_record(p)
-    if rec is not None:
-        return rec
-    t0 = time.perf_counter()                      # none, or unreadable: run the episode (again) and replace it
-    rec = run_one(agent, ckpt, speed, seed, s)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(p, {"record": rec, "wall_s": round(time.perf_counter() - t0, 3)})
-    return rec
-
-
-def cached_wall_s(paths: list[Path]) -> float:
-    """Sum of the wall times (s) the episode files in `paths` record: what the episodes cost when they ran."""
-    total = 0.0
-    for p in paths:
-        try:
-            total += float(json.loads(Path(p).read_text()).get("wall_s", 0.0))
-        except (OSError, ValueError, TypeError, AttributeError):
-            continue
-    return total
+def run_and_keep(path: str, agent: str, ckpt: str | None, speed: float, seed: int, s: BenchSettings
+                 ) -> dict[str, Any]:
+    """`run_one`, then its record and wall time (s) written atomically to the episode file `path`; returns that
+    entry (`read_episode`'s form)."""
+    t0 = time.perf_counter()
+    entry = {"record": run_one(agent, ckpt, speed, seed, s), "wall_s": round(time.perf_counter() - t0, 3)}
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, entry)
+    return entry
 
 
 # ------------------------------------------------------------------------------------------------------- statistics
@@ -352,7 +339,7 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
              for i in range(episodes)]
     t0 = time.perf_counter()
     desc = "intercept-bench episodes" if progress else None
-    cached, paths = 0, []
+    cached, episode_wall = 0, None
     if cache_dir is None:
         recs = run_tasks(tasks, workers, desc)
     else:
@@ -360,10 +347,15 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
 
         paths = [Path(cache_dir) / f"{t[0]}@{t[2]:g}x" / f"seed{t[3]}-{h[:16]}.json"
                  for t, h in zip(tasks, episode_keys(tasks, settings))]
-        cached = sum(cached_record(p) is not None for p in paths)
+        entries = [read_episode(p) for p in paths]
+        todo = [i for i, e in enumerate(entries) if e is None]   # missing or unreadable: run (again) and replace
+        cached = len(tasks) - len(todo)
         if cached:
             print(f"intercept-bench: {cached} of {len(tasks)} episodes from {cache_dir}", file=sys.stderr)
-        recs = run_parallel(run_cached, [(str(p), *t) for p, t in zip(paths, tasks)], workers, desc)
+        for i, e in zip(todo, run_parallel(run_and_keep, [(str(paths[i]), *tasks[i]) for i in todo], workers, desc)):
+            entries[i] = e
+        recs = [e["record"] for e in entries]
+        episode_wall = sum(float(e.get("wall_s", 0.0)) for e in entries)
     wall = time.perf_counter() - t0
     rows, per_episode = [], {}
     for j, (a, _, k) in enumerate(keys):
@@ -384,7 +376,7 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
                 ra = np.array([e["capture"] for e in per_episode[f"{a}@{float(k):g}x"]])
                 paired.append({"speed": float(k), "agent": a, "reference": ref, **paired_difference(ra, rb)})
     return {"rows": rows, "episodes": per_episode, "paired": paired, "wall_s": wall, "episodes_from_cache": cached,
-            "episode_wall_s": cached_wall_s(paths) if cache_dir is not None else None, "settings": asdict(settings)}
+            "episode_wall_s": episode_wall, "settings": asdict(settings)}
 
 
 def format_table(rows: list[dict], paired: list[dict] | None = None) -> str:

@@ -47,14 +47,12 @@ class ModelSpec:
     variant: str
     mix: bool
     label: str
-    #: trains on the ego-stabilised future targets (`FUTURE_LABELS`: the files `simbench intercept-rollouts`
-    #: writes) instead of the labels at t_k + Δ; trained and shipped, not scored by the study, whose ground truth is
-    #: in the camera of t_k + Δ while these boxes are in the camera of t_k (docs/INTERCEPT.md)
+    #: trains on the ego-stabilised future targets (`simbench.envs.ego_labels.FUTURE_LABELS`: the files
+    #: `simbench intercept-rollouts` writes) instead of the labels at t_k + Δ; trained and shipped, not scored by
+    #: the study, whose ground truth is in the camera of t_k + Δ while these boxes are in the camera of t_k
+    #: (docs/INTERCEPT.md)
     future_labels: bool = False
 
-
-#: the per-sequence future-targets file of `ModelSpec.future_labels` models (`chronofuse.data.DataConfig`)
-FUTURE_LABELS = "future_labels_{horizon_us}.npy"
 
 MODELS: tuple[ModelSpec, ...] = (
     ModelSpec("rvt_1x", "rvt", False, "RVT_1x"),
@@ -132,7 +130,9 @@ def runs_dirname(preset: StudyPreset) -> str:
 
 def data_config(preset: StudyPreset, future_labels: bool = False) -> DataConfig:
     """Windows, stride and horizon of the study (µs), and the histogram cache; with `future_labels`, the future
-    targets come from the sequences' `FUTURE_LABELS` files."""
+    targets come from the sequences' ego-stabilised future-labels files (`simbench.envs.ego_labels.FUTURE_LABELS`)."""
+    from simbench.envs.ego_labels import FUTURE_LABELS
+
     return DataConfig(window_us=ms_to_us(preset.window_ms), stride_us=ms_to_us(preset.stride_ms),
                       horizon_us=ms_to_us(preset.horizon_ms), cache_mb=float(preset.cache_mb),
                       future_labels=FUTURE_LABELS if future_labels else None)
@@ -293,7 +293,7 @@ def load_model(path: Path, device: str = "cpu") -> tuple[torch.nn.Module, TrainC
     return model.float().eval().to(device), cfg
 
 
-__all__ = ["EXTRA_MODELS", "FUTURE_LABELS", "MODELS", "PRETRAIN_1X", "PRETRAIN_MIX", "ModelSpec", "TrainJob",
+__all__ = ["EXTRA_MODELS", "MODELS", "PRETRAIN_1X", "PRETRAIN_MIX", "ModelSpec", "TrainJob",
            "data_config", "export_slim", "jobs_for", "load_model", "models_of", "pretrain_init", "run_job",
            "runs_dirname", "scored", "selected", "sha256",
            "train_all", "train_config", "worker_init"]

@@ -159,16 +159,22 @@ def _no_past_section(rows: dict, speeds: list[float], cis: dict | None) -> list[
                     if key in rows]
 
 
+def _mix_ratio(rows: dict, speeds: list[float]) -> float | None:
+    """Avg sAP of ChronoFuse_Mix over Avg sAP of RVT_Mix; None where a row or a value is missing."""
+    m, r = rows.get("chronofuse_mix"), rows.get("rvt_mix")
+    if not (m and r):
+        return None
+    am, ar = _avg([m[str(k)]["sAP"] for k in speeds]), _avg([r[str(k)]["sAP"] for k in speeds])
+    return None if am is None or not ar else am / ar
+
+
 def _ratio_mix_line(rows: dict, speeds: list[float], ratio_ci: Any) -> list[str]:
     """Avg sAP of ChronoFuse_Mix over RVT_Mix with its interval, where both rows and the interval exist."""
-    m, r = rows.get("chronofuse_mix"), rows.get("rvt_mix")
-    if not (ratio_ci and m and r):
-        return []
-    am, ar = _avg([m[str(k)]["sAP"] for k in speeds]), _avg([r[str(k)]["sAP"] for k in speeds])
-    if am is None or not ar:
+    ratio = _mix_ratio(rows, speeds)
+    if not ratio_ci or ratio is None:
         return []
     lo, hi = ratio_ci
-    return ["", f"Avg sAP ratio ChronoFuse_Mix / RVT_Mix: {am / ar:.2f} [{lo:.2f}, {hi:.2f}]."]
+    return ["", f"Avg sAP ratio ChronoFuse_Mix / RVT_Mix: {ratio:.2f} [{lo:.2f}, {hi:.2f}]."]
 
 
 def _differences_section(rows: dict, speeds: list[float], unc: dict[str, Any]) -> list[str]:
@@ -241,11 +247,7 @@ def _target_value(rows: dict, speeds: list[float], unc: dict[str, Any], kind: st
         v = recovery(rows, speeds).get(what, {}).get(k) if k != "avg" else None
         return v, unc.get("recovery", {}).get(what, {}).get(k)
     if kind == "ratio":
-        m, r = rows.get("chronofuse_mix"), rows.get("rvt_mix")
-        if not (m and r):
-            return None, None
-        am, ar = _avg([m[str(s)]["sAP"] for s in speeds]), _avg([r[str(s)]["sAP"] for s in speeds])
-        return (None if am is None or not ar else am / ar), unc.get("ratio_mix")
+        return _mix_ratio(rows, speeds), unc.get("ratio_mix")
     d = (unc.get("differences") or {}).get(what, {}).get(k)
     return (None, None) if not d else (d["mean"], d["ci"])
 

@@ -244,10 +244,9 @@ def _models(run: _Run) -> dict[str, Path]:
     run.runs_dir = run.data_root / runs_dirname(run.preset)
     if not run.train:
         # the scored models must be there; an unscored extra (the ego-stabilised ChronoFuse) is passed on if present
-        extras = [m for m in run.models if m not in scored(run.models)
-                  and (run.ckpt_dir / run.preset.ckpt_file(m.name)).is_file()]
-        return {spec.name: _checkpoint_for(run.preset, spec, run.ckpt_dir) for spec in run.models
-                if spec in scored(run.models) or spec in extras}
+        needed = scored(run.models)
+        return {m.name: _checkpoint_for(run.preset, m, run.ckpt_dir) for m in run.models
+                if m in needed or (run.ckpt_dir / run.preset.ckpt_file(m.name)).is_file()}
     handed_on = train_all(run.preset, run.train_dir, run.runs_dir, run.progress, run.models)
     return {spec.name: export_slim(handed_on[spec.name], run.ckpt_dir / run.preset.ckpt_file(spec.name))
             for spec in run.models}

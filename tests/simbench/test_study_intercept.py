@@ -16,7 +16,8 @@ from simbench.study.presets import INTERCEPT_CKPT_NAMES, INTERCEPT_MODELS, Rollo
 
 def test_intercept_preset_trains_the_bench_models_on_rollouts():
     from simbench.envs.bench import LEARNED
-    from simbench.study.models import FUTURE_LABELS, jobs_for, models_of, train_config
+    from simbench.envs.ego_labels import FUTURE_LABELS
+    from simbench.study.models import jobs_for, models_of, train_config
     from simbench.study.runner import _Run
 
     p = get_preset("intercept")
