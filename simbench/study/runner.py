@@ -1,10 +1,11 @@
 """`run_study`: the motion-speed robustness study end to end (data → models → predictions → sAP → report).
 
 Stages, each resumable (`run_study` calls them in this order):
-1. `_datasets`: with training, the 1×–4× training set, and the paired test set at every study speed
-   (`simbench generate`, or pursuit rollouts for a ``rollouts`` preset; reused by config hash);
+1. `_datasets`: with training, the 1×–4× training set (`simbench generate`, or pursuit rollouts for a
+   ``rollouts`` preset; reused by config hash);
 2. `_models`: the preset's models (`simbench.study.models.models_of`), trained with the same budget, two at a time
-   (``--train``; `simbench.study.models.train_all`), or the shipped checkpoints;
+   (``--train``; `simbench.study.models.train_all`), or the shipped checkpoints; then `_datasets` again: the
+   paired test set at every study speed (after training, so the checkpoints land as early as they can);
 3. `_eval_settings`: NMS IoU and score cut chosen on the 1× validation split when training (else the shipped
    ``eval.json``), and the Kalman settings tuned on validation predictions of RVT_1x;
 4. `_predict`: causal predictions of every model at every speed (cached; in parallel processes), and of every
@@ -224,19 +225,18 @@ def _shown(path: Path, *bases: Path) -> str:
     return Path(path).name
 
 
-def _datasets(run: _Run) -> dict[str, Any]:
-    """Stage 1: the training set first (training can only start from it), then the paired test set."""
-    preset, datasets = run.preset, {}
-    if run.train:
+def _datasets(run: _Run, part: str) -> dict[str, Any]:
+    """Stage 1: the training set (``part="train"``, only with ``--train``) or the paired test set (``"test"``).
+    With ``--train`` the test set is made after training, so the checkpoints land as early as they can."""
+    preset = run.preset
+    if part == "train":
         run.train_dir, rec = ensure_dataset(run.data_root, preset, "train", tuple(preset.train_speeds_mix),
                                             run.progress)
-        datasets["train"] = {"path": _shown(run.train_dir, run.data_root), "digest": preset.digest("train"),
-                             "stats": rec.get("stats")}
+        return {"path": _shown(run.train_dir, run.data_root), "digest": preset.digest("train"),
+                "stats": rec.get("stats")}
     run.test_dir, rec = ensure_dataset(run.data_root, preset, "test", tuple(run.speeds), run.progress)
-    datasets["test"] = {"path": _shown(run.test_dir, run.data_root), "digest": preset.digest("test"),
-                        "stats": rec.get("stats"),
-                        "sequences_per_speed": preset.test_data.sequences}
-    return datasets
+    return {"path": _shown(run.test_dir, run.data_root), "digest": preset.digest("test"),
+            "stats": rec.get("stats"), "sequences_per_speed": preset.test_data.sequences}
 
 
 def _models(run: _Run) -> dict[str, Path]:
@@ -411,10 +411,12 @@ def run_study(preset: StudyPreset, speeds: list[float], out: Path, train: bool =
     elif preset.pretrain_init_1x or preset.pretrain_init_mix:
         _inits(preset)  # a missing initialisation fails before any work
     clock = {"start": time.perf_counter()}
-    datasets = _datasets(run)
-    clock["data"] = time.perf_counter()
+    datasets = {"train": _datasets(run, "train")} if train else {}
+    clock["train_data"] = time.perf_counter()
     ckpts = _models(run)
-    clock["train"] = time.perf_counter()
+    clock["models"] = time.perf_counter()
+    datasets["test"] = _datasets(run, "test")
+    clock["train"] = clock["test_data"] = time.perf_counter()
     horizon = ms_to_us(preset.horizon_ms)
     data_cfg = load_model(ckpts["rvt_1x"])[1].data
     settings, eval_tuning = _eval_settings(run, ckpts, data_cfg, horizon)
@@ -423,7 +425,8 @@ def run_study(preset: StudyPreset, speeds: list[float], out: Path, train: bool =
     clock["predict"] = time.perf_counter()
     rows, uncertainty, n_test = _score(run, cache, kcfg, data_cfg, horizon)
     clock["evaluate"] = time.perf_counter()
-    timings = {"data_s": clock["data"] - clock["start"], "train_s": clock["train"] - clock["data"],
+    data_s = (clock["train_data"] - clock["start"]) + (clock["test_data"] - clock["models"])
+    timings = {"data_s": data_s, "train_s": clock["models"] - clock["train_data"],
                "predict_s": clock["predict"] - clock["train"], "evaluate_s": clock["evaluate"] - clock["predict"],
                "total_s": clock["evaluate"] - clock["start"]}
     meta = {"preset": preset.name, "source": preset.source, "scene": preset.scene, "resolution": preset.resolution,
