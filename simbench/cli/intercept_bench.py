@@ -22,10 +22,11 @@ Checkpoints: ``--rvt-ckpt`` / ``--chronofuse-ckpt`` / ``--chronofuse-mix-ckpt`` 
 ``<kind>/last.pt``, ``<kind>/best.pt``). Learned agents
 without one are skipped (stderr); a bad checkpoint or one of another resolution is a one-line error (exit 2).
 Episode i uses ``reset(seed=seed + i)`` for every agent and speed: the same scenes for all agents; the output does
-not depend on ``--workers``. Every finished episode is kept in ``OUT/.episodes/`` (keyed by the code's commit, agent,
-checkpoint sha256, speed, seed and settings): rerunning an interrupted command resumes it with the same results
-(``--no-cache``: run every episode afresh, keep nothing). ``--video`` writes ``video/<agent>.mp4`` of episode
-``--video-episode`` at the first speed for every agent.
+not depend on ``--workers``. Every finished episode is kept in ``OUT/.episodes/`` or ``--cache-dir DIR`` (keyed by
+the code an episode runs, agent, checkpoint sha256, speed, seed and settings; `simbench.envs.bench.code_id`):
+rerunning an interrupted command resumes it with the same results, also after commits that change only the
+tables, statistics, CLIs or the study (``--no-cache``: run every episode afresh, keep nothing). ``--video`` writes
+``video/<agent>.mp4`` of episode ``--video-episode`` at the first speed for every agent.
 """
 
 from __future__ import annotations
@@ -72,8 +73,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1, help="parallel episode processes (default 1)")
     p.add_argument("--hfov", type=float, default=None, metavar="DEG",
                    help="replace the scene's horizontal field of view (deg; for lens sweeps)")
+    p.add_argument("--cache-dir", type=Path, default=None, metavar="DIR",
+                   help="folder of the finished episodes an interrupted run resumes from (default OUT/.episodes)")
     p.add_argument("--no-cache", action="store_true",
-                   help="do not read or write OUT/.episodes/ (the finished episodes an interrupted run resumes from)")
+                   help="do not read or write the episode files (--cache-dir): run every episode afresh")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="write video/<agent>.mp4 of one episode per agent")
     p.add_argument("--video-episode", type=int, default=0, help="episode index of the videos (default 0)")
@@ -140,8 +143,9 @@ def run(args: argparse.Namespace) -> int:
                              hfov_deg=None if args.hfov is None else float(args.hfov))
     t_all = time.perf_counter()
     out = args.out
+    cache_dir = args.cache_dir if args.cache_dir is not None else out / CACHE_DIRNAME
     res = run_bench(agents, args.speeds, args.episodes, settings, workers=args.workers,
-                    cache_dir=None if args.no_cache else out / CACHE_DIRNAME, progress=not args.no_progress)
+                    cache_dir=None if args.no_cache else cache_dir, progress=not args.no_progress)
     table = format_table(res["rows"], res["paired"])
     print(table)
     out.mkdir(parents=True, exist_ok=True)
@@ -166,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
             v = write_video(rec["trace"], out / "video" / f"{a}.mp4", f"{a} {k:g}x seed {rec['seed']}")
             print(f"intercept-bench: video {a}: {v['frames']} frames", file=sys.stderr)
     ran = "" if res["episode_wall_s"] is None else (
-        f"; {res['episodes_from_cache']} episode(s) from {out / CACHE_DIRNAME}, the episodes' own wall time summed "
+        f"; {res['episodes_from_cache']} episode(s) from {cache_dir}, the episodes' own wall time summed "
         f"{res['episode_wall_s']:.1f} s")
     print(f"intercept-bench: wrote {out}/table.md, results.json, intercept.png in "
           f"{time.perf_counter() - t_all:.1f} s with {args.workers} worker(s){ran} ({cmd})", file=sys.stderr)

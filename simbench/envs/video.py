@@ -18,7 +18,7 @@ TOP_PX = 288
 
 
 def write_video(trace: list[dict], path: Path, title: str, fps: float = 15.0) -> dict:
-    """Write the steps of `trace` (`simbench.envs.bench.run_one(record=True)`) as an mp4; returns {frames, width,
+    """Write the steps of `trace` (`simbench.envs.episode.run_one(record=True)`) as an mp4; returns {frames, width,
     height}. Atomic (temp file, then rename)."""
     import cv2
 

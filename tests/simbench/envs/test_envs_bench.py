@@ -144,6 +144,11 @@ def test_an_interrupted_run_resumes_from_its_episode_files(tmp_path, capsys):
     assert all(f.stat().st_mtime_ns == t for f, t in kept.items()) and files[0].is_file()
     assert json.loads(files[1].read_text())["record"]["seed"] in (0, 1)
     assert (out / "results.json").read_bytes() == (fresh / "results.json").read_bytes()
+    capsys.readouterr()                            # another output folder, the same episode files (--cache-dir)
+    other = _bench(tmp_path, "other", "--cache-dir", str(out / ".episodes"))
+    assert "6 of 6 episodes from" in capsys.readouterr().err and not (other / ".episodes").exists()
+    rows = [json.loads((d / "results.json").read_text())["rows"] for d in (other, fresh)]
+    assert rows[0] == rows[1]
 
 
 def test_episode_keys_change_with_what_decides_an_episode(tmp_path):
