@@ -52,7 +52,8 @@ def open_sequences(data_dir: str | Path, format: str = "simbench", split: str | 
 
 
 class SequenceSet:
-    """The step grids of a list of sequences sharing one sensor size, with one bounded histogram cache.
+    """The step grids of a list of sequences sharing one sensor size, with the process's bounded histogram cache
+    (`HistogramCache.for_process`: ``cfg.cache_mb`` bounds all the sets a process opens together).
 
     Sequence ids are the positions in `sequences`.
     """
@@ -66,8 +67,10 @@ class SequenceSet:
             raise InputError(f"sequences have different sensor sizes {sorted(sizes)}; train on one sensor size")
         (self.height, self.width), = sizes
         self.cfg = cfg
-        self.cache = HistogramCache(int(cfg.cache_mb * 2**20)) if cfg.cache_mb > 0 else None
-        self.steps = [SequenceSteps(s, cfg, key=i, cache=self.cache) for i, s in enumerate(sequences)]
+        # the process's one cache of this bound (shared with the process's other sets, e.g. training + validation)
+        self.cache = HistogramCache.for_process(int(cfg.cache_mb * 2**20)) if cfg.cache_mb > 0 else None
+        ns = self.cache.namespace() if self.cache is not None else 0
+        self.steps = [SequenceSteps(s, cfg, key=i, cache=self.cache, cache_ns=ns) for i, s in enumerate(sequences)]
         if all(len(s) == 0 for s in self.steps):
             raise InputError(f"every sequence is shorter than the first step t_0 = {cfg.t0_us} µs")
 

@@ -37,13 +37,33 @@ def step_times(duration_us: int, cfg: DataConfig) -> np.ndarray:
 
 
 class HistogramCache:
-    """Byte-bounded LRU cache of uint8 histograms keyed by (sequence key, step)."""
+    """Byte-bounded LRU cache of uint8 histograms keyed by (namespace, sequence key, step).
+
+    `for_process(max_bytes)` gives the process's one cache of that bound, which every `SequenceSet` of the process
+    shares (each under its own namespace), so ``DataConfig.cache_mb`` bounds a process's histograms however many
+    sets it opens (a training run's training and validation sets, the runs a worker trains one after the other)."""
+
+    _process: dict[int, HistogramCache] = {}
 
     def __init__(self, max_bytes: int) -> None:
         self.max_bytes = int(max_bytes)
         self._d: OrderedDict[tuple, np.ndarray] = OrderedDict()
         self.nbytes = 0
         self.hits = self.misses = 0
+        self._namespaces = 0
+
+    @classmethod
+    def for_process(cls, max_bytes: int) -> HistogramCache:
+        """The process-wide cache bounded by `max_bytes` (created on first use)."""
+        c = cls._process.get(int(max_bytes))
+        if c is None:
+            c = cls._process[int(max_bytes)] = cls(int(max_bytes))
+        return c
+
+    def namespace(self) -> int:
+        """A namespace no other user of this cache has: the first part of the keys of one `SequenceSet`."""
+        self._namespaces += 1
+        return self._namespaces
 
     def get(self, key: tuple) -> np.ndarray | None:
         v = self._d.get(key)
@@ -71,11 +91,13 @@ class SequenceSteps:
         seq: the sequence (read only through its `read_events` / `labels`).
         cfg: data configuration.
         key: identifier used as cache key and reported as the sequence id.
-        cache: optional shared `HistogramCache`.
+        cache: optional shared `HistogramCache`; cache_ns: this sequence's set's namespace in it
+            (`HistogramCache.namespace`).
     """
 
-    def __init__(self, seq: Sequence, cfg: DataConfig, key: int = 0, cache: HistogramCache | None = None) -> None:
-        self.seq, self.cfg, self.key, self.cache = seq, cfg, key, cache
+    def __init__(self, seq: Sequence, cfg: DataConfig, key: int = 0, cache: HistogramCache | None = None,
+                 cache_ns: int = 0) -> None:
+        self.seq, self.cfg, self.key, self.cache, self.cache_ns = seq, cfg, key, cache, int(cache_ns)
         self._stored: bool | None = None      # histogram-only layout (RVT's): decided on first use
         self.height, self.width = int(seq.height), int(seq.width)
         self.t = step_times(int(seq.duration_us), cfg)
@@ -111,7 +133,7 @@ class SequenceSteps:
         Layouts that store histograms instead of events (RVT's preprocessed datasets, `--format rvt`) give their
         latest stored histogram ending at or before t_k (`histogram_at`), when its window and bins are the
         configuration's; otherwise InputError."""
-        ck = (self.key, int(k))
+        ck = (self.cache_ns, self.key, int(k))
         if self.cache is not None:
             v = self.cache.get(ck)
             if v is not None:

@@ -326,3 +326,24 @@ def test_open_sequences_layout_and_errors(tmp_path):
     other = mem_sequence(make_events([], [], [], []), boxes([]), 8, 8)
     with pytest.raises(InputError):
         SequenceSet(seqs + [other], DataConfig())  # mixed sensor sizes
+
+
+def test_one_histogram_cache_per_process_bounds_every_set(tmp_path):
+    """`DataConfig.cache_mb` bounds a process's histograms: a training and a validation set share the process's
+    cache (each under its own namespace, so their sequence 0 are different entries) and together stay within it."""
+    root = write_toy_dataset(tmp_path / "ds", splits={"train": 2, "val": 2}, height=48, width=40, duration_us=300_000)
+    one = 20 * 48 * 40                                   # bytes of one (20, H, W) uint8 histogram
+    cfg = DataConfig(cache_mb=3 * one / 2**20)           # room for 3 histograms in all
+    train = SequenceSet(open_sequences(root, split="train"), cfg)
+    val = SequenceSet(open_sequences(root, split="val"), cfg)
+    assert train.cache is val.cache and train[0].cache_ns != val[0].cache_ns
+    a, b = train[0].histogram(1), val[0].histogram(1)
+    assert train.cache.nbytes == 2 * one
+    assert np.array_equal(train[0].histogram(1), a) and np.array_equal(val[0].histogram(1), b)
+    assert not np.array_equal(a, b)                      # different sequences under the same (sequence, step)
+    for k in range(2, 6):
+        train[1].histogram(k)
+        val[1].histogram(k)
+    assert train.cache.nbytes <= 3 * one                 # one bound for both sets
+    fresh = SequenceSet(open_sequences(root, split="val"), DataConfig(cache_mb=0))
+    assert fresh.cache is None and np.array_equal(fresh[0].histogram(1), b)
