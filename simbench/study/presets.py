@@ -257,7 +257,11 @@ INTERCEPT_CKPT_NAMES = {"rvt_1x": "rvt.pt", "chronofuse_1x": "chronofuse.pt", "r
 # (2 h 28 min with 20 % slower steps). On whole frames the same recipe would need about 4 h 18 min. The attention
 # partition is fixed at 2 x 2 feature px (partition_size): RVT's rule would give 3 x 3 on the crops and 5 x 6 on
 # the padded whole frames, so the models would attend over partitions at inference that they never trained on (the
-# main study's 192x128 models trained on 2 x 3).
+# main study's 192x128 models trained on 2 x 3). Memory: a 384x288 histogram is 2.2 MB, so the 6 GiB cache of the
+# main study holds only ~2,800 of the mixed set's ~11,000 windows, and a mixed fine-tune measured 14.2 GB resident
+# (one process; its training and validation sets then had a 6 GiB cache each); two of them at once ran out of the
+# 24 GB. The intercept preset bounds each process's one cache (chronofuse.data.HistogramCache.for_process) at
+# 2 GiB: a miss recomputes a histogram (~5 ms; at most 32 a step against ~1.7 s a step).
 _INTERCEPT = dict(source="rollouts", scene="intercept", resolution="384x288", dvs="clean", models=INTERCEPT_MODELS,
                   ckpt_names=INTERCEPT_CKPT_NAMES, pretrain_init_1x="rvt_1x.pt", pretrain_init_mix="rvt_mix.pt",
                   no_past_rows=False, train_crop="192x192", partition_size=(2, 2))
@@ -277,7 +281,7 @@ PRESETS: dict[str, StudyPreset] = {
                        pretrain_steps=2, steps=2, batch_size=2, seq_len=2, workers=1, val_batches=1, cache_mb=64.0,
                        bootstrap=20, val_sap_every=1, val_sap_every_finetune=1),
     # the sizes: see the comment above _INTERCEPT; episodes run to capture, crash or 8 s (the benchmark's limit)
-    "intercept": StudyPreset(name="intercept", **_INTERCEPT, train_data=DataSpec(20, 8.0, (0.85, 0.15, 0.0), 1),
+    "intercept": StudyPreset(name="intercept", **_INTERCEPT, cache_mb=2048.0, train_data=DataSpec(20, 8.0, (0.85, 0.15, 0.0), 1),
                              test_data=DataSpec(8, 8.0, (0.0, 0.0, 1.0), 1000), pretrain_steps=1000, steps=200,
                              lr=1e-3, val_batches=6, val_sap_every=1000, val_sap_every_finetune=100),
     "intercept-toy": StudyPreset(name="intercept-toy", **_INTERCEPT | dict(resolution="256x192", train_crop="128x128"),
