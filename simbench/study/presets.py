@@ -281,7 +281,8 @@ PRESETS: dict[str, StudyPreset] = {
                        pretrain_steps=2, steps=2, batch_size=2, seq_len=2, workers=1, val_batches=1, cache_mb=64.0,
                        bootstrap=20, val_sap_every=1, val_sap_every_finetune=1),
     # the sizes: see the comment above _INTERCEPT; episodes run to capture, crash or 8 s (the benchmark's limit)
-    "intercept": StudyPreset(name="intercept", **_INTERCEPT, cache_mb=2048.0, train_data=DataSpec(20, 8.0, (0.85, 0.15, 0.0), 1),
+    "intercept": StudyPreset(name="intercept", **_INTERCEPT, cache_mb=2048.0,
+                             train_data=DataSpec(20, 8.0, (0.85, 0.15, 0.0), 1),
                              test_data=DataSpec(8, 8.0, (0.0, 0.0, 1.0), 1000), pretrain_steps=1000, steps=200,
                              lr=1e-3, val_batches=6, val_sap_every=1000, val_sap_every_finetune=100),
     "intercept-toy": StudyPreset(name="intercept-toy", **_INTERCEPT | dict(resolution="256x192", train_crop="128x128"),
