@@ -320,6 +320,79 @@ class EgoReprojectDetector:
         return reproject_boxes(det, self.source_pose(int(t_us)), pose_at(int(t_us) + self.frame_us), intr, radius)
 
 
+class GatedDetector:
+    """Wrap a detector with a track gate (tracking-by-detection's data association): of its boxes, in score order,
+    it passes on only the first whose target position is physically reachable from the last box it passed on; a
+    box the target cannot have become is dropped.
+
+    Each box is turned into a world position with the camera pose of its frame (t_k + the wrapped detector's
+    frame) and its range from the apparent size (`simbench.envs.ego.box_to_world`). With r₀ the range from that
+    camera to the last accepted position X₀ (accepted at τ₀, s before) and reach = `v_rel_mps` · s + 0.5 m (the
+    most the target can have moved relative to the camera), a box passes when its range lies in
+    [(r₀ − reach) / `range_ratio`, `range_ratio` · (r₀ + reach)] and the angle between its bearing and X₀'s is at
+    most atan(reach / r₀) + 1°. The first box of an episode passes; after `reacquire_s` without a passed box the
+    highest-score box passes again (re-acquisition). Defaults: 60 m/s covers the interceptor's 33 m/s plus the
+    target's 16 m/s at 4×; a range ratio of 3 covers the size jitter of 4–9 px boxes, while a false box on
+    ego-motion clutter (tens of px wide, so a few metres away by its size) fails both tests. Every agent of
+    `intercept-bench` sees its detector through this gate, the camera's pointing included.
+    """
+
+    def __init__(self, inner, range_ratio: float = 3.0, v_rel_mps: float = 60.0, reacquire_s: float = 1.0):
+        if not range_ratio >= 1 or not v_rel_mps > 0 or not reacquire_s > 0:
+            raise InputError("GatedDetector: need range_ratio >= 1, v_rel_mps > 0 and reacquire_s > 0")
+        self.inner = inner
+        self.range_ratio, self.v_rel_mps, self.reacquire_us = float(range_ratio), float(v_rel_mps), reacquire_s * 1e6
+        self.latency_us = int(inner.latency_us)
+        self.horizon_us = int(inner.horizon_us)
+        frame = getattr(inner, "frame_us", None)
+        self.frame_us = int(self.horizon_us if frame is None else frame)
+        self._camera: tuple | None = None
+        self._ref: tuple[int, np.ndarray] | None = None
+
+    def bind_camera(self, pose_at: Callable, intr: tuple[float, float, float, float], size: tuple[int, int],
+                    radius_m: float) -> None:
+        self._camera = (pose_at, tuple(float(v) for v in intr), float(radius_m))
+        bind = getattr(self.inner, "bind_camera", None)
+        if bind is not None:
+            bind(pose_at, intr, size, radius_m)
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._ref = None
+
+    def _passes(self, X: np.ndarray, b: np.ndarray, d: float, cam: np.ndarray, t_us: int) -> bool:
+        t0, X0 = self._ref
+        reach = self.v_rel_mps * max(t_us - t0, 0) * 1e-6 + 0.5
+        v0 = X0 - cam
+        r0 = float(np.linalg.norm(v0))
+        if r0 < 1e-6:
+            return True
+        if not ((r0 - reach) / self.range_ratio <= d <= self.range_ratio * (r0 + reach)):
+            return False
+        cos = float(np.clip(b @ (v0 / r0), -1.0, 1.0))
+        return np.arccos(cos) <= np.arctan2(reach, r0) + np.deg2rad(1.0)
+
+    def __call__(self, hist, t_us, ground_truth):
+        if self._camera is None:
+            raise InputError("GatedDetector: no camera bound (the env calls bind_camera at reset)")
+        det = np.asarray(self.inner(hist, t_us, ground_truth))
+        if det.dtype != BBOX_DTYPE or not det.size:
+            return det
+        pose_at, intr, radius = self._camera
+        cam, rot = pose_at(int(t_us) + self.frame_us)
+        t_desc = int(t_us) + self.horizon_us
+        for i in np.argsort(-det["class_confidence"], kind="stable"):
+            box = np.array([det["x"][i], det["y"][i], det["w"][i], det["h"][i]], np.float64)
+            if not (box[2] > 0 and box[3] > 0):
+                continue
+            X, b, d = box_to_world(box, cam, rot, intr, radius)
+            if self._ref is None or self._passes(X, b, d, np.asarray(cam, np.float64), t_desc) \
+                    or t_desc - self._ref[0] > self.reacquire_us:
+                self._ref = (t_desc, X)
+                return det[i:i + 1]
+        return det[:0]
+
+
 def run_episode(env, agent: PNAgent, seed: int | None = None, options: dict | None = None) -> dict:
     """One `Intercept-v0` episode with `agent`; returns the final info (+ ``steps``, ``return``)."""
     obs, info = env.reset(seed=seed, options=options)
@@ -336,5 +409,6 @@ def run_episode(env, agent: PNAgent, seed: int | None = None, options: dict | No
     return out
 
 
-__all__ = ["EgoKalman", "EgoReprojectDetector", "GroundTruthDetector", "KalmanDetector", "ModelDetector", "PNAgent",
+__all__ = ["EgoKalman", "EgoReprojectDetector", "GatedDetector", "GroundTruthDetector", "KalmanDetector",
+           "ModelDetector", "PNAgent",
            "boxes_to_action", "run_episode"]

@@ -107,7 +107,11 @@ def _env(agent: str, ckpt: str | None, speed: float, s: BenchSettings, render_ev
     if key not in _ENVS:
         for old in list(_ENVS):      # one env per process at a time (GL contexts, detector state)
             _ENVS.pop(old).close()
-        det = make_detector(agent, s.horizon_us, None if ckpt is None else Path(ckpt), s.device, (s.width, s.height))
+        from simbench.envs.agents import GatedDetector
+
+        # every agent's detector behind the same track gate (it also decides where the camera points)
+        det = GatedDetector(make_detector(agent, s.horizon_us, None if ckpt is None else Path(ckpt), s.device,
+                                          (s.width, s.height)))
         scene = load_scene(s.scene)
         if s.hfov_deg is not None:
             scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, hfov_deg=float(s.hfov_deg)))
