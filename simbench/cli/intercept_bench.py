@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     cache_dir = args.cache_dir if args.cache_dir is not None else out / CACHE_DIRNAME
     res = run_bench(agents, args.speeds, args.episodes, settings, workers=args.workers,
                     cache_dir=None if args.no_cache else cache_dir, progress=not args.no_progress)
-    table = format_table(res["rows"], res["paired"])
+    table = format_table(res["rows"], res["paired"], res["targets"])
     print(table)
     out.mkdir(parents=True, exist_ok=True)
     defaults = env_defaults()
@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
               "statistics": "Wilson 95 % score intervals; paired differences: 95 % paired-bootstrap percentile "
                             "interval (10 000 episode resamples, seed 0) and McNemar discordant counts"}
     atomic_write_json(out / "results.json", {"config": config, "rows": res["rows"], "paired": res["paired"],
-                                             "episodes": res["episodes"]})
+                                             "targets": res["targets"], "episodes": res["episodes"]})
     cmd = " ".join(["simbench", "intercept-bench", *sys.argv[2:]])
     atomic_write_bytes(out / "table.md", (f"<!-- {json.dumps(config, sort_keys=True)} -->\n\n{table}\n").encode())
     plot(res["rows"], out / "intercept.png")

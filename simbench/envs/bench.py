@@ -23,7 +23,9 @@ uninterrupted one.
 Statistics: capture rates with Wilson 95 % score intervals; paired differences of capture rate between each agent
 and a reference agent (the delayed oracle when it ran, else the first agent) over the same episodes, with a 95 %
 paired-bootstrap percentile interval (episodes resampled with replacement, `BOOTSTRAP_RESAMPLES` resamples, seed
-0) and McNemar's discordant counts (episodes only A captured / only B captured).
+0) and McNemar's discordant counts (episodes only A captured / only B captured); every predictive agent
+(``rvt-*``, ``chronofuse*``) also against the plain RVT agent; the benchmark's targets
+(`simbench.envs.bench_report.evaluate_targets`).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from simbench.envs.bench_report import (
     BOOTSTRAP_RESAMPLES,
     DESCRIPTIONS,
     WILSON_Z,
+    evaluate_targets,
     format_table,
     paired_difference,
     plot,
@@ -65,8 +68,8 @@ from simbench.envs.episode import (
 
 __all__ = ["AGENTS", "BOOTSTRAP_RESAMPLES", "DESCRIPTIONS", "EGO", "EPISODE_CACHE_VERSION", "LEARNED",
            "NOT_EPISODE_CODE", "REPROJECT", "STABILISED", "WILSON_Z", "BenchSettings", "code_id", "env_defaults",
-           "episode_keys", "format_table", "make_detector", "make_pursuer", "paired_difference", "plot",
-           "read_episode", "run_and_keep", "run_bench", "run_one", "run_tasks", "summarize", "wilson_interval"]
+           "episode_keys", "evaluate_targets", "format_table", "make_detector", "make_pursuer", "paired_difference",
+           "plot", "read_episode", "run_and_keep", "run_bench", "run_one", "run_tasks", "summarize", "wilson_interval"]
 
 #: bump when an episode's record changes for the same key (agent, checkpoint, speed, seed, settings, code)
 EPISODE_CACHE_VERSION = 1
@@ -171,9 +174,10 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
     files there (module docstring: an interrupted run resumes), with `progress`, a progress bar on stderr.
 
     Returns {"rows": [{agent, speed, summarize(...)}], "episodes": {"agent@kx": records}, "paired": [{speed,
-    agent, reference, paired_difference(...)}], "wall_s": this call's wall time (s), "episodes_from_cache": how
-    many episodes were read from `cache_dir`, "episode_wall_s": the summed wall time of every episode when it ran
-    (s; from the episode files; None without a cache), "settings"}. Every checkpoint is loaded (and checked against
+    agent, reference, paired_difference(...)}] (each agent against the delayed oracle, the predictive ones also
+    against RVT), "targets": evaluate_targets(...), "wall_s": this call's wall time (s), "episodes_from_cache":
+    how many episodes were read from `cache_dir`, "episode_wall_s": the summed wall time of every episode when it
+    ran (s; from the episode files; None without a cache), "settings"}. Every checkpoint is loaded (and checked against
     the resolution) before the first episode. Progress lines go to stderr.
     """
     for a, ck in agents:                       # load every checkpoint once here: a bad one fails before any work
@@ -220,7 +224,14 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
             if a != ref:
                 ra = np.array([e["capture"] for e in per_episode[f"{a}@{float(k):g}x"]])
                 paired.append({"speed": float(k), "agent": a, "reference": ref, **paired_difference(ra, rb)})
-    return {"rows": rows, "episodes": per_episode, "paired": paired, "wall_s": wall, "episodes_from_cache": cached,
-            "episode_wall_s": episode_wall, "settings": asdict(settings)}
+        if "rvt" in names and ref != "rvt":      # every predictive agent against the plain detector too
+            rr = np.array([e["capture"] for e in per_episode[f"rvt@{float(k):g}x"]])
+            for a in names:
+                if a.startswith("chronofuse") or a.startswith("rvt-"):
+                    ra = np.array([e["capture"] for e in per_episode[f"{a}@{float(k):g}x"]])
+                    paired.append({"speed": float(k), "agent": a, "reference": "rvt", **paired_difference(ra, rr)})
+    return {"rows": rows, "episodes": per_episode, "paired": paired, "targets": evaluate_targets(per_episode, speeds),
+            "wall_s": wall, "episodes_from_cache": cached, "episode_wall_s": episode_wall,
+            "settings": asdict(settings)}
 
 

@@ -1,7 +1,8 @@
 """Statistics and tables of the interception benchmark (`simbench.envs.bench`): per agent and speed, capture
 rates with Wilson 95 % score intervals (`summarize`), paired differences of capture rate between agents over the
 same episodes (`paired_difference`: 95 % paired-bootstrap percentile interval, `BOOTSTRAP_RESAMPLES` resamples,
-seed 0, and McNemar's discordant counts), the Markdown table (`format_table`) and the figure (`plot`).
+seed 0, and McNemar's discordant counts), the benchmark's targets (`evaluate_targets`: met or missed, each with its
+number and interval), the Markdown tables (`format_table`, `format_matrix`) and the figure (`plot`).
 Units: times in s, distances in m, box sides in px.
 """
 
@@ -61,6 +62,82 @@ def paired_difference(a: np.ndarray, b: np.ndarray, resamples: int = BOOTSTRAP_R
             "only_a": int(np.sum(a & ~b)), "only_b": int(np.sum(~a & b)), "episodes": int(d.size)}
 
 
+def paired_ratio(a: np.ndarray, b: np.ndarray, resamples: int = BOOTSTRAP_RESAMPLES,
+                 seed: int = 0) -> dict[str, Any]:
+    """Capture-rate ratio mean(a) / mean(b) of two agents over the same episodes (bool arrays) and its 95 %
+    paired-bootstrap percentile interval (resamples where b captures nothing are left out of the interval)."""
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    if a.shape != b.shape or a.size == 0 or not b.any():
+        raise InputError("paired_ratio: need the same, non-empty episode list and a reference that captures")
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, a.size, (resamples, a.size))
+    num, den = a[idx].mean(axis=1), b[idx].mean(axis=1)
+    ok = den > 0
+    lo, hi = np.percentile(num[ok] / den[ok], [2.5, 97.5])
+    return {"ratio": float(a.mean() / b.mean()), "ci95": [float(lo), float(hi)], "episodes": int(a.size)}
+
+
+#: the benchmark's targets: (id, statement); `evaluate_targets` decides each from the episodes
+TARGETS = (("learned-vs-oracle", "the best learned agent captures ≥ 80 % as often as the delayed oracle at 1×"),
+           ("chronofuse-vs-rvt", "ChronoFuse_1x ≥ RVT at every speed, beyond the interval at the highest speed"),
+           ("ego-kalman-vs-delayed", "the delayed oracle with ego-aware Kalman ≥ the delayed oracle alone at every "
+                                     "speed"))
+#: the learned agents, of which `evaluate_targets` takes the best at 1×
+LEARNED_AGENTS = ("rvt", "rvt-ego", "rvt-kalman", "rvt-ego-kalman", "chronofuse", "chronofuse-ego",
+                  "chronofuse-mix", "chronofuse-mix-ego", "chronofuse-stab")
+
+
+def evaluate_targets(per_episode: dict[str, list[dict]], speeds: list[float]) -> list[dict[str, Any]]:
+    """Each of `TARGETS` whose agents ran (`per_episode`: "agent@kx" -> records, as `run_bench` returns them):
+    {"id", "statement", "met", "evidence": [...]}, the evidence per speed with its number and 95 % interval.
+
+    * learned-vs-oracle: the learned agent with the most captures at 1× (ties: the first of `LEARNED_AGENTS`),
+      picked on these same episodes — the question is whether any learned agent gets there — over "gt-delayed";
+      met when the ratio of capture rates is ≥ 0.8.
+    * chronofuse-vs-rvt: the paired difference "chronofuse" − "rvt" at every speed; met when it is ≥ 0 at every
+      speed and its interval lies above 0 at the highest.
+    * ego-kalman-vs-delayed: "gt-delayed-ego-kalman" − "gt-delayed" ≥ 0 at every speed.
+    """
+    def cap(agent, k):
+        recs = per_episode.get(f"{agent}@{float(k):g}x")
+        return None if recs is None else np.array([e["capture"] for e in recs], bool)
+
+    out = []
+    one = next((k for k in speeds if float(k) == 1.0), None)
+    oracle = None if one is None else cap("gt-delayed", one)
+    learned = [(a, cap(a, one)) for a in LEARNED_AGENTS if one is not None and cap(a, one) is not None]
+    if oracle is not None and oracle.any() and learned:
+        best, c = max(learned, key=lambda ac: int(ac[1].sum()))   # max keeps the first of equal counts
+        r = paired_ratio(c, oracle)
+        out.append({"id": TARGETS[0][0], "statement": TARGETS[0][1], "met": r["ratio"] >= 0.8,
+                    "evidence": [{"speed": 1.0, "agent": best, "reference": "gt-delayed", **r}]})
+    for (tid, text), (a, b) in zip(TARGETS[1:], (("chronofuse", "rvt"), ("gt-delayed-ego-kalman", "gt-delayed"))):
+        ev = [{"speed": float(k), "agent": a, "reference": b, **paired_difference(cap(a, k), cap(b, k))}
+              for k in speeds if cap(a, k) is not None and cap(b, k) is not None]
+        if not ev:
+            continue
+        met = all(e["difference"] >= 0 for e in ev)
+        if tid == "chronofuse-vs-rvt":
+            met = met and max(ev, key=lambda e: e["speed"])["ci95"][0] > 0
+        out.append({"id": tid, "statement": text, "met": bool(met), "evidence": ev})
+    return out
+
+
+def format_targets(targets: list[dict[str, Any]]) -> str:
+    """Markdown list of `evaluate_targets`' verdicts, one line per target and its evidence per speed."""
+    lines = []
+    for t in targets:
+        ev = []
+        for e in t["evidence"]:
+            if "ratio" in e:
+                ev.append(f"{e['agent']} / {e['reference']} at {e['speed']:g}x = {e['ratio']:.2f} "
+                          f"[{e['ci95'][0]:.2f}, {e['ci95'][1]:.2f}]")
+            else:
+                ev.append(f"{e['speed']:g}x {e['difference']:+.2f} [{e['ci95'][0]:+.2f}, {e['ci95'][1]:+.2f}]")
+        lines.append(f"- **{'met' if t['met'] else 'missed'}**: {t['statement']} — " + "; ".join(ev))
+    return "\n".join(lines)
+
+
 def summarize(eps: list[dict]) -> dict:
     """Capture rate (+ Wilson 95 %), mean time to intercept (captures only, s), median miss distance (min range,
     m), crash rate, the ground truth's median longer box side (px; median, 10th and 90th percentile over the
@@ -79,11 +156,13 @@ def summarize(eps: list[dict]) -> dict:
             "in_view_fraction": float(np.mean([e["in_view_fraction"] for e in eps])) if n else None}
 
 
-def format_table(rows: list[dict], paired: list[dict] | None = None) -> str:
-    """Markdown table of the rows (and, given `paired`, the paired differences)."""
+def format_table(rows: list[dict], paired: list[dict] | None = None, targets: list[dict] | None = None) -> str:
+    """Markdown tables of the rows (`format_matrix`, then one line per agent and speed; given `paired`, the paired
+    differences; given `targets`, `format_targets`' verdicts)."""
     def f(v, fmt):
         return "–" if v is None else format(v, fmt)
-    lines = ["| agent | speed | episodes | capture rate [Wilson 95 %] | mean time to intercept (s) "
+    lines = ["Captures [Wilson 95 % interval of the capture rate]:", "", format_matrix(rows), "",
+             "| agent | speed | episodes | capture rate [Wilson 95 %] | mean time to intercept (s) "
              "| median miss distance (m) | crash rate | target box side px (median; p10–p90) | in view |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -102,6 +181,27 @@ def format_table(rows: list[dict], paired: list[dict] | None = None) -> str:
         for p in paired:
             lines.append(f"| {p['agent']} − {p['reference']} | {p['speed']:g}x | {p['difference']:+.2f} "
                          f"[{p['ci95'][0]:+.2f}, {p['ci95'][1]:+.2f}] | {p['only_a']} / {p['only_b']} |")
+    if targets:
+        lines += ["", "Targets (capture-rate differences and ratios over the same episodes, 95 % paired-bootstrap "
+                  "intervals):", "", format_targets(targets)]
+    return "\n".join(lines)
+
+
+def format_matrix(rows: list[dict]) -> str:
+    """Markdown table of capture rates [Wilson 95 %] (and crash rates), one row per agent, one column per speed."""
+    speeds = sorted(dict.fromkeys(r["speed"] for r in rows))
+    lines = ["| pursuer fed by | " + " | ".join(f"{k:g}×" for k in speeds) + " |", "|---|" + "---|" * len(speeds)]
+    for agent in dict.fromkeys(r["agent"] for r in rows):
+        cells = []
+        for k in speeds:
+            r = next((r for r in rows if r["agent"] == agent and r["speed"] == k), None)
+            if r is None:
+                cells.append("–")
+                continue
+            crashes = round(r["crash_rate"] * r["episodes"]) if r["crash_rate"] else 0
+            cells.append(f"{r['captures']}/{r['episodes']} [{r['capture_ci95'][0]:.2f}, {r['capture_ci95'][1]:.2f}]"
+                         + (f", {crashes} crashed" if crashes else ""))
+        lines.append(f"| {DESCRIPTIONS[agent]} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -5,6 +5,7 @@ arguments."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -33,7 +34,9 @@ def test_bench_oracles_and_skip(tmp_path, capsys):
         row = next(r for r in res["rows"] if f"{r['agent']}@{r['speed']:g}x" == key)
         assert row["capture_rate"] == pytest.approx(sum(e["capture"] for e in eps) / 2)
     table = (out / "table.md").read_text()
-    assert table.count("\n| (") == 4 and "capture rate" in table and "capture rate" in cap.out
+    # the capture matrix (one row per agent) and the per-agent-and-speed table (one row per agent and speed)
+    assert table.count("\n| (") == 2 + 4 and "capture rate" in table and "capture rate" in cap.out
+    assert re.search(r"\n\| \(a\) PN \+ ground truth at t \| [0-2]/2 \[[0-9.]+, [0-9.]+\]", table)
     assert (out / "intercept.png").read_bytes()[:4] == b"\x89PNG"
 
 
