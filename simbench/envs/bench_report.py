@@ -16,6 +16,7 @@ import numpy as np
 
 from chronofuse.errors import InputError
 from chronofuse.fileio import atomic_write_bytes
+from simbench.envs.episode import LEARNED
 
 DESCRIPTIONS = {"gt": "(a) PN + ground truth at t", "gt-delayed": "(b) PN + ground truth delayed by Δ",
                 "gt-delayed-ego": "(b*) PN + GT delayed by Δ, re-projected into the camera at t (control)",
@@ -83,8 +84,7 @@ TARGETS = (("learned-vs-oracle", "the best learned agent captures ≥ 80 % as of
            ("ego-kalman-vs-delayed", "the delayed oracle with ego-aware Kalman ≥ the delayed oracle alone at every "
                                      "speed"))
 #: the learned agents, of which `evaluate_targets` takes the best at 1×
-LEARNED_AGENTS = ("rvt", "rvt-ego", "rvt-kalman", "rvt-ego-kalman", "chronofuse", "chronofuse-ego",
-                  "chronofuse-mix", "chronofuse-mix-ego", "chronofuse-stab")
+LEARNED_AGENTS = tuple(LEARNED)
 
 
 def evaluate_targets(per_episode: dict[str, list[dict]], speeds: list[float]) -> list[dict[str, Any]]:

@@ -57,7 +57,7 @@ def test_targets_met_and_missed():
 def test_targets_only_for_agents_that_ran():
     per = {"gt@1x": _eps([1, 1]), "gt-delayed@1x": _eps([1, 0])}
     assert evaluate_targets(per, [1.0]) == []
-    rows = [{"agent": "gt", "speed": 1.0, "episodes": 2, "capture_rate": 1.0, "capture_ci95": [0.3, 1.0],
+    rows = [{"agent": "gt", "speed": 1.0, "episodes": 2, "captures": 2, "capture_rate": 1.0, "capture_ci95": [0.3, 1.0],
              "mean_time_to_intercept_s": 2.0, "median_miss_distance_m": 0.1, "crash_rate": 0.0,
              "box_side_px": {"median": 10.0, "p10": 8.0, "p90": 12.0}, "in_view_fraction": 1.0}]
     assert "Targets" not in format_table(rows, None, [])
