@@ -26,7 +26,7 @@ episodes (`simbench.envs.bench_report.paired_difference`). Writes ``frame.md`` a
     .venv/bin/python benchmarks/intercept_frame.py --out results/intercept/frame
     # the benchmark's 50 episodes at 1x / 2x / 4x in the camera of t_k, against its RVT agent
     .venv/bin/python benchmarks/intercept_frame.py --modes t_k --speeds 1 2 4 --seeds 0 50 --workers 2 \\
-        --compare results/intercept/results.json --compare-agent rvt --out results/intercept/frame-bench
+        --compare results/intercept/results.json --compare-agent rvt chronofuse --out results/intercept/frame-bench
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="episode seeds FIRST..END-1 (default 100 110; the benchmark's are 0..49)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--compare", type=Path, default=None, metavar="RESULTS_JSON")
-    ap.add_argument("--compare-agent", default="rvt")
+    ap.add_argument("--compare-agent", nargs="+", default=["rvt"], metavar="AGENT")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--report-only", action="store_true", help="rewrite frame.md from OUT/frame.json; run nothing")
     a = ap.parse_args(argv)
@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     for m, k in keys:
         e = eps[f"{m}@{k:g}x"]
         rows.append({"mode": m, "speed": k, **summary(e),
-                     "paired": None if bench is None else compare(e, bench, a.compare_agent, k)})
+                     "paired": None if bench is None else {g: compare(e, bench, g, k) for g in a.compare_agent}})
     cmd = " ".join([".venv/bin/python benchmarks/intercept_frame.py", *[x for x in (argv or sys.argv[1:])
                                                                          if x != "--report-only"]])
     lines = ["# Which camera frame do ChronoFuse's closed-loop boxes follow?", "",
@@ -196,24 +196,27 @@ def main(argv: list[str] | None = None) -> int:
              "boxes are read in differs (the script's docstring).", "",
              "| boxes read in the camera of | speed | captures [Wilson 95 %] | crashes | target motion in the image, "
              "px/step (median) | box − GT at t_k+Δ, px | box − GT at t_k, px |"
-             + ("" if bench is None else f" − benchmark's {a.compare_agent} [95 %] |"),
-             "|---|---|---|---|---|---|---|" + ("" if bench is None else "---|")]
+             + ("" if bench is None else "".join(f" − benchmark's {g} [95 %] |" for g in a.compare_agent)),
+             "|---|---|---|---|---|---|---|" + ("" if bench is None else "---|" * len(a.compare_agent))]
     for r in rows:
         lo, hi = r["capture_ci95"]
         p = r["paired"]
         lines.append(f"| {r['mode']} | {r['speed']:g}× | {r['captures']}/{r['episodes']} [{lo:.2f}, {hi:.2f}] "
                      f"| {r['crashes']} | {_fmt(r['gt_motion_px_per_step'])} "
                      f"| {_fmt(r['box_vs_gt_at_tk_plus_delta_px'])} | {_fmt(r['box_vs_gt_at_tk_px'])} |"
-                     + ("" if bench is None else " – |" if p is None else
-                        f" {p['difference']:+.2f} [{p['ci95'][0]:+.2f}, {p['ci95'][1]:+.2f}] |"))
+                     + ("" if bench is None else "".join(
+                         " – |" if p[g] is None else
+                         f" {p[g]['difference']:+.2f} [{p[g]['ci95'][0]:+.2f}, {p[g]['ci95'][1]:+.2f}] |"
+                         for g in a.compare_agent)))
     lines += ["", "Box − GT: the median over an episode's steps with a box of the distance between the box centre "
               "the pursuer sees and the ground truth's (at t_k+Δ in the camera of t_k+Δ; at t_k in the camera of "
               "t_k), then the median over episodes. In the t_k+Δ rows that box is the network's own output; in the "
               "t_k rows it is the output re-projected into the camera of t_k+Δ, so their first column is the one to "
               "read (the camera then turns little, and the two columns nearly agree)."]
     if bench is not None:
-        lines += ["", f"Paired difference: capture rate minus that of the benchmark's `{a.compare_agent}` agent over "
-                  f"the same seeds (`{a.compare}`), 95 % paired-bootstrap interval."]
+        lines += ["", "Paired differences: capture rate minus that of the benchmark's "
+                  f"{', '.join(f'`{g}`' for g in a.compare_agent)} agent(s) over the same seeds (`{a.compare}`), 95 % "
+                  "paired-bootstrap interval."]
     a.out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(a.out / "frame.json", {"ckpt": str(a.ckpt), "seeds": seeds, "rows": rows, "episodes": eps,
                                               "wall_s": wall})
