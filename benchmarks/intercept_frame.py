@@ -3,7 +3,8 @@
 
 ChronoFuse is trained on Y(t_k + Δ), each label in the camera of its own time, so the ``chronofuse`` agent reads
 its boxes in the camera pose of t_k + Δ (`ModelDetector`, horizon Δ). On the rollouts it trained on the camera
-barely turns over one Δ (the target's centre moves a median ≈ 1 px per step), so a network that leaves the camera's
+barely turns over one Δ (the target's box moves a median ≈ 1 px per step: ``simbench inspect``'s px/s in
+the intercept detectors' data.md), so a network that leaves the camera's
 own motion out of its prediction is hardly penalised there. In the closed loop the camera follows the boxes
 (``look="detection"``): a box read in the wrong pose turns the camera the wrong way, which moves the target in the
 image, and so on. This probe flies the same checkpoint both ways, each behind the benchmark's track gate, with the
@@ -59,8 +60,8 @@ def _centre(g: np.ndarray) -> np.ndarray:
 
 def _env(mode: str, ckpt: str, speed: float):
     """The env of (`mode`, `ckpt`, `speed`), one per process at a time (GL context, detector state)."""
-    from simbench.envs.agents import EgoReprojectDetector, GatedDetector, ModelDetector
-    from simbench.envs.episode import BenchSettings
+    from simbench.envs.agents import EgoReprojectDetector, GatedDetector
+    from simbench.envs.episode import BenchSettings, make_detector
     from simbench.envs.intercept import InterceptEnv
     from simbench.scenes import load_scene
 
@@ -69,7 +70,7 @@ def _env(mode: str, ckpt: str, speed: float):
         for old in list(_ENV):
             _ENV.pop(old).close()
         s = BenchSettings()
-        det = ModelDetector(ckpt, latency_us=s.horizon_us, horizon_us=s.horizon_us, resolution=(s.width, s.height))
+        det = make_detector("chronofuse", s.horizon_us, Path(ckpt), s.device, (s.width, s.height))
         if mode == "t_k":
             det = EgoReprojectDetector(det, "cutoff")
         _ENV[key] = InterceptEnv(scene=load_scene(s.scene), speed=float(speed), width=s.width, height=s.height,
@@ -175,8 +176,10 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     seeds = list(range(*a.seeds))
     keys = [(m, float(k)) for m in a.modes for k in a.speeds]
+    cmd = " ".join([".venv/bin/python benchmarks/intercept_frame.py", *(argv if argv is not None else sys.argv[1:])])
     if a.report_only:
-        eps, wall, _ = _load(a.out)
+        eps, wall, rec = _load(a.out)
+        cmd = rec.get("command", cmd.replace(" --report-only", ""))      # the call that ran the episodes
     else:
         t0 = time.perf_counter()
         tasks = [(m, str(a.ckpt), k, s) for m, k in keys for s in seeds]
@@ -188,8 +191,6 @@ def main(argv: list[str] | None = None) -> int:
         e = eps[f"{m}@{k:g}x"]
         rows.append({"mode": m, "speed": k, **summary(e),
                      "paired": None if bench is None else {g: compare(e, bench, g, k) for g in a.compare_agent}})
-    cmd = " ".join([".venv/bin/python benchmarks/intercept_frame.py", *[x for x in (argv or sys.argv[1:])
-                                                                         if x != "--report-only"]])
     lines = ["# Which camera frame do ChronoFuse's closed-loop boxes follow?", "",
              f"Command: `{cmd}` ({wall / 60:.1f} min). The checkpoint `{a.ckpt.name}` behind the benchmark's track "
              f"gate, with its env and settings, on episode seeds {seeds[0]}–{seeds[-1]}; only the camera pose its "
@@ -218,8 +219,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"{', '.join(f'`{g}`' for g in a.compare_agent)} agent(s) over the same seeds (`{a.compare}`), 95 % "
                   "paired-bootstrap interval."]
     a.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(a.out / "frame.json", {"ckpt": str(a.ckpt), "seeds": seeds, "rows": rows, "episodes": eps,
-                                              "wall_s": wall})
+    atomic_write_json(a.out / "frame.json", {"command": cmd, "ckpt": str(a.ckpt), "seeds": seeds, "rows": rows,
+                                              "episodes": eps, "wall_s": wall})
     atomic_write_bytes(a.out / "frame.md", ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
     return 0

@@ -39,13 +39,12 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from chronofuse.fileio import atomic_write_json
 from simbench.envs.bench_report import (
     BOOTSTRAP_RESAMPLES,
     DESCRIPTIONS,
     WILSON_Z,
+    captures,
     evaluate_targets,
     format_table,
     paired_difference,
@@ -219,17 +218,13 @@ def run_bench(agents: list[tuple[str, Path | None]], speeds: list[float], episod
     ref = "gt-delayed" if "gt-delayed" in names else names[0]
     paired = []
     for k in speeds:
-        rb = np.array([e["capture"] for e in per_episode[f"{ref}@{float(k):g}x"]])
-        for a in names:
-            if a != ref:
-                ra = np.array([e["capture"] for e in per_episode[f"{a}@{float(k):g}x"]])
-                paired.append({"speed": float(k), "agent": a, "reference": ref, **paired_difference(ra, rb)})
-        if "rvt" in names and ref != "rvt":      # every predictive agent against the plain detector too
-            rr = np.array([e["capture"] for e in per_episode[f"rvt@{float(k):g}x"]])
-            for a in names:
-                if a.startswith("chronofuse") or a.startswith("rvt-"):
-                    ra = np.array([e["capture"] for e in per_episode[f"{a}@{float(k):g}x"]])
-                    paired.append({"speed": float(k), "agent": a, "reference": "rvt", **paired_difference(ra, rr)})
+        # each agent against the reference; every predictive agent also against the plain detector
+        pairs = [(a, ref) for a in names if a != ref]
+        if "rvt" in names and ref != "rvt":
+            pairs += [(a, "rvt") for a in names if a.startswith(("chronofuse", "rvt-"))]
+        for a, b in pairs:
+            diff = paired_difference(captures(per_episode, a, k), captures(per_episode, b, k))
+            paired.append({"speed": float(k), "agent": a, "reference": b, **diff})
     return {"rows": rows, "episodes": per_episode, "paired": paired, "targets": evaluate_targets(per_episode, speeds),
             "wall_s": wall, "episodes_from_cache": cached, "episode_wall_s": episode_wall,
             "settings": asdict(settings)}

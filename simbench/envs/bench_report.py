@@ -83,15 +83,19 @@ TARGETS = (("learned-vs-oracle", "the best learned agent captures ≥ 80 % as of
            ("chronofuse-vs-rvt", "ChronoFuse_1x ≥ RVT at every speed, beyond the interval at the highest speed"),
            ("ego-kalman-vs-delayed", "the delayed oracle with ego-aware Kalman ≥ the delayed oracle alone at every "
                                      "speed"))
-#: the learned agents, of which `evaluate_targets` takes the best at 1×
-LEARNED_AGENTS = tuple(LEARNED)
+def captures(per_episode: dict[str, list[dict]], agent: str, speed: float) -> np.ndarray | None:
+    """The capture flags (bool, episode order) of `agent` at `speed` in `per_episode` ("agent@kx" -> records, as
+    `simbench.envs.bench.run_bench` returns them), None when that agent and speed did not run."""
+    recs = per_episode.get(f"{agent}@{float(speed):g}x")
+    return None if recs is None else np.array([e["capture"] for e in recs], bool)
 
 
 def evaluate_targets(per_episode: dict[str, list[dict]], speeds: list[float]) -> list[dict[str, Any]]:
     """Each of `TARGETS` whose agents ran (`per_episode`: "agent@kx" -> records, as `run_bench` returns them):
     {"id", "statement", "met", "evidence": [...]}, the evidence per speed with its number and 95 % interval.
 
-    * learned-vs-oracle: the learned agent with the most captures at 1× (ties: the first of `LEARNED_AGENTS`),
+    * learned-vs-oracle: the learned agent with the most captures at 1× (ties: the first in
+      `simbench.envs.episode.LEARNED`),
       picked on these same episodes — the question is whether any learned agent gets there — over "gt-delayed";
       met when the ratio of capture rates is ≥ 0.8.
     * chronofuse-vs-rvt: the paired difference "chronofuse" − "rvt" at every speed; met when it is ≥ 0 at every
@@ -99,13 +103,12 @@ def evaluate_targets(per_episode: dict[str, list[dict]], speeds: list[float]) ->
     * ego-kalman-vs-delayed: "gt-delayed-ego-kalman" − "gt-delayed" ≥ 0 at every speed.
     """
     def cap(agent, k):
-        recs = per_episode.get(f"{agent}@{float(k):g}x")
-        return None if recs is None else np.array([e["capture"] for e in recs], bool)
+        return captures(per_episode, agent, k)
 
     out = []
     one = next((k for k in speeds if float(k) == 1.0), None)
     oracle = None if one is None else cap("gt-delayed", one)
-    learned = [(a, cap(a, one)) for a in LEARNED_AGENTS if one is not None and cap(a, one) is not None]
+    learned = [] if one is None else [(a, c) for a in LEARNED if (c := cap(a, one)) is not None]
     if oracle is not None and oracle.any() and learned:
         best, c = max(learned, key=lambda ac: int(ac[1].sum()))   # max keeps the first of equal counts
         r = paired_ratio(c, oracle)
