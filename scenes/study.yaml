@@ -3,7 +3,7 @@
 # sensor (6.4 px/deg); speed_scale 1.6 on the nominal speeds. Measured on the study's 1x training set (27 x 3 s):
 # longer box side P10/P50/P90 = 8/15/24 px; centre shift over 33.3 ms / box side P50 0.10 (drones hover), mean
 # 0.22, P90 0.57 (`simbench inspect` prints both). Insects (sub-degree) stay in the mixed and insects scenes.
-description: "1-2 drones and 1-2 birds, 30 deg lens, 1.6x nominal speeds, static camera, random light, occluders"
+description: "1-2 drones and 1-2 birds, 20 deg lens, 1.6x nominal speeds, static camera, random light, occluders"
 objects:
   - cls: drone
     count: [1, 2]
@@ -15,7 +15,7 @@ objects:
     speed_scale: 1.6
 camera:
   rig: static
-  hfov_deg: 30
+  hfov_deg: 20
 background:
   trees: [2, 5]
   buildings: [0, 2]

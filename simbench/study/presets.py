@@ -142,7 +142,7 @@ class StudyPreset:
     train_data: DataSpec = DataSpec(32, 3.0, (0.85, 0.15, 0.0), 1)
     test_data: DataSpec = DataSpec(10, 3.0, (0.0, 0.0, 1.0), 1000)
     size: str = "nano"
-    pretrain_steps: int = 5000
+    pretrain_steps: int = 3500
     steps: int = 300
     batch_size: int = 8
     seq_len: int = 4
@@ -218,12 +218,14 @@ class StudyPreset:
         return self.ckpt_names.get(model, f"{model}.pt")
 
     def digest(self, part: str) -> str:
-        """Short hash of what defines the dataset `part` ("train" or "test"), the generator generation included
-        (data of another generation is other data); for rollouts also the pursuit and the scenario's defaults
+        """Short hash of what defines the dataset `part` ("train" or "test"), the scene file's content and the
+        generator generation included (an edited scene or another generation is other data); for rollouts also the pursuit and the scenario's defaults
         (`simbench.envs.intercept_scenario.InterceptScenario`, the interceptor's limits), so a retuned scenario is
         other data."""
         spec = self.train_data if part == "train" else self.test_data
-        key: dict[str, Any] = {"scene": self.scene, "resolution": self.resolution, "dvs": self.dvs,
+        from simbench.scenes import load_scene
+
+        key: dict[str, Any] = {"scene": self.scene, "scene_config": load_scene(self.scene).to_dict(), "resolution": self.resolution, "dvs": self.dvs,
                                "label_hz": self.label_hz, "spec": dataclasses.asdict(spec), "part": part,
                                "generation": GENERATION}
         if self.source == "rollouts":
