@@ -13,8 +13,8 @@ datasets it generates, so reruns reuse them.
 - ``toy``: a few seconds end to end, for tests.
 - ``intercept``: the same machinery on pursuit rollouts (``source="rollouts"``, `simbench.envs.rollouts`): the
   detectors of the interception benchmark, trained on the closed loop's own flying camera (384×288 px, 25° lens)
-  from the main study's shipped RVT weights, on random 192×192 crops (the comment above its entry says how its
-  sizes were chosen);
+  from the main study's shipped 30° RVT weights (`INTERCEPT_INITS`), on random 192×192 crops (the comment above
+  its entry says how its sizes were chosen);
   ``intercept-toy``: the same at toy size, for tests.
 
 The study scene (``scenes/study.yaml``) holds drones and birds seen through a 30° lens at 192×128 px: on the 1×
@@ -219,13 +219,15 @@ class StudyPreset:
 
     def digest(self, part: str) -> str:
         """Short hash of what defines the dataset `part` ("train" or "test"), the scene file's content and the
-        generator generation included (an edited scene or another generation is other data); for rollouts also the pursuit and the scenario's defaults
+        generator generation included (an edited scene or another generation is other data); for rollouts also
+        the pursuit and the scenario's defaults
         (`simbench.envs.intercept_scenario.InterceptScenario`, the interceptor's limits), so a retuned scenario is
         other data."""
         spec = self.train_data if part == "train" else self.test_data
         from simbench.scenes import load_scene
 
-        key: dict[str, Any] = {"scene": self.scene, "scene_config": load_scene(self.scene).to_dict(), "resolution": self.resolution, "dvs": self.dvs,
+        key: dict[str, Any] = {"scene": self.scene, "scene_config": load_scene(self.scene).to_dict(),
+                               "resolution": self.resolution, "dvs": self.dvs,
                                "label_hz": self.label_hz, "spec": dataclasses.asdict(spec), "part": part,
                                "generation": GENERATION}
         if self.source == "rollouts":
@@ -245,6 +247,10 @@ class StudyPreset:
 INTERCEPT_MODELS = ("rvt_1x", "chronofuse_1x", "rvt_mix", "chronofuse_mix", "chronofuse-stab_1x")
 INTERCEPT_CKPT_NAMES = {"rvt_1x": "rvt.pt", "chronofuse_1x": "chronofuse.pt", "rvt_mix": "rvt-mix.pt",
                         "chronofuse_mix": "chronofuse-mix.pt", "chronofuse-stab_1x": "chronofuse-stab.pt"}
+#: the initialisations of the intercept preset (files of `simbench.resources.checkpoints_dir()`): the main study's
+#: RVT_1x and RVT_Mix as trained on its 30-degree lens, shipped beside the study's current models so that the
+#: interception detectors' record (results/intercept-detectors) reruns from the weights it started from
+INTERCEPT_INITS = ("rvt_1x-lens30.pt", "rvt_mix-lens30.pt")
 # The intercept preset's sizes, chosen for rollouts + training <= 2 h 30 min on a 2-core AMD Zen 1 at 2.0 GHz (two
 # one-thread processes; measurements, commands and the arithmetic in docs/STUDY.md, "The intercept preset"): the
 # runs train on random 192x192 crops of the 384x288 frames (train_crop; the target sits near the image centre, which
@@ -265,7 +271,8 @@ INTERCEPT_CKPT_NAMES = {"rvt_1x": "rvt.pt", "chronofuse_1x": "chronofuse.pt", "r
 # 24 GB. The intercept preset bounds each process's one cache (chronofuse.data.HistogramCache.for_process) at
 # 2 GiB: a miss recomputes a histogram (~5 ms; at most 32 a step against ~1.7 s a step).
 _INTERCEPT = dict(source="rollouts", scene="intercept", resolution="384x288", dvs="clean", models=INTERCEPT_MODELS,
-                  ckpt_names=INTERCEPT_CKPT_NAMES, pretrain_init_1x="rvt_1x.pt", pretrain_init_mix="rvt_mix.pt",
+                  ckpt_names=INTERCEPT_CKPT_NAMES, pretrain_init_1x=INTERCEPT_INITS[0],
+                  pretrain_init_mix=INTERCEPT_INITS[1],
                   no_past_rows=False, train_crop="192x192", partition_size=(2, 2))
 
 PRESETS: dict[str, StudyPreset] = {

@@ -107,7 +107,8 @@ def test_a_study_checkpoint_initialises_a_detector_at_the_intercept_resolution()
 
     p = get_preset("intercept")
     path = pretrain_init(p, PRETRAIN_1X)
-    assert path == DEFAULT_CHECKPOINTS / "rvt_1x.pt" and pretrain_init(p, PRETRAIN_MIX).name == "rvt_mix.pt"
+    assert path == DEFAULT_CHECKPOINTS / "rvt_1x-lens30.pt"
+    assert pretrain_init(p, PRETRAIN_MIX).name == "rvt_mix-lens30.pt"
     rvt, fused = build_model(p.size, "rvt", num_classes=3), build_model(p.size, "chronofuse", num_classes=3)
     weights, kind = read_init_weights(str(path), rvt.config.dim_head)
     assert kind == "chronofuse" and load_matching_weights(rvt, weights) == (len(weights), 0, 0)
@@ -150,7 +151,7 @@ def test_toy_run_records_rollout_data_models_and_bench_names(toy_run, tmp_path):
         assert set(r["rows"][key]) == {"1.0", "2.0"} and r["rows"][key]["1.0"]["n_images"] > 0
         assert set(r["uncertainty"]["rows"][key]) == {"1.0", "2.0", "avg"}
     assert not any(k.endswith("@no-past") or k.startswith(("ft-only", "chronofuse-nores")) for k in r["rows"])
-    for run, shipped in (("rvt_pretrain", "rvt_1x.pt"), ("rvt_pretrain_mix", "rvt_mix.pt")):
+    for run, shipped in (("rvt_pretrain", "rvt_1x-lens30.pt"), ("rvt_pretrain_mix", "rvt_mix-lens30.pt")):
         assert r["initialisations"][run] == {"from": shipped, "sha256": sha256(DEFAULT_CHECKPOINTS / shipped),
                                              "folder": "simbench.resources.checkpoints_dir()"}
     text = (out / "table.md").read_text()
