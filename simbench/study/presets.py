@@ -17,10 +17,12 @@ datasets it generates, so reruns reuse them.
   its entry says how its sizes were chosen);
   ``intercept-toy``: the same at toy size, for tests.
 
-The study scene (``scenes/study.yaml``) holds drones and birds seen through a 30° lens at 192×128 px: on the 1×
-training set the longer box side is 8 / 15 / 24 px at the 10th / 50th / 90th percentile, so objects are larger than
-the detector's 8-px stride, and the box centre moves 0.22 box sides over Δ on average at 1× (median 0.10: drones
-hover; 0.66 on average at 4×). `simbench inspect` prints both distributions (results/robustness/data.md).
+The study scene (``scenes/study.yaml``) holds drones and birds seen through a 20° lens at 192×128 px: on the 1×
+training set the longer box side is 14 / 25 / 37 px at the 10th / 50th / 90th percentile (1 % under 8 px), so
+every object spans at least one cell of the detector's 8-px stride, and the box centre moves 0.06 box sides over Δ
+at the median at 1× (drones hover; P90 0.40; at 4× 0.10 / 1.00). `simbench inspect` prints both distributions
+(results/robustness/data.md). The lens was chosen by a probe at equal compute (results/robustness/recipe/size: a 20°
+lens doubled the zero-delay validation sAP of a 30° one).
 """
 
 from __future__ import annotations
@@ -94,7 +96,9 @@ class StudyPreset:
             speeds for the ``*_mix`` models; steps: each model's own fine-tuning steps; with batch_size × seq_len
             they make the budget, the same for every model (pretrain_steps + steps). The split follows the measured
             curves: a fine-tune's validation sAP stops rising within 100–200 steps (``results/robustness/recipe``),
-            the initialisation's validation loss was still falling at 3,000 steps; so 5,000 + 300.
+            the initialisation's validation loss was still falling at 3,000 steps; so most of the budget goes to
+            the initialisations: 3,500 + 300, sized for ≤ 2 h of training + evaluation on a 2-core CPU (two
+            one-thread processes at ≈ 1.1 s a step each).
         lr: peak lr of the from-scratch pretraining; finetune_lr: peak lr of every fine-tune (lower: the weights
             are already trained); fusion_lr_mult: lr multiple of the fusion module's new layers in fine-tunes.
         pct_start: warmup fraction of every run (linear warmup, then linear decay; `chronofuse.train.optim`).
