@@ -14,12 +14,16 @@ the third per unit of compute:
    (``val_sAP_nopast``: the cached pyramid replaced by the present one) every ``--fusion-every`` steps.
 3. **Head stride** (``--only head``; not part of the default call) — does a finer head (levels at strides 4/8/16 px,
    `chronofuse.models.ModelConfig.fpn_in_stages` (1, 2, 3)) beat the default one (8/16/32 px) per unit of compute?
-   RVT from scratch on observation targets, as the size probe, at the study scene's own lens, for ``--head-steps``
-   with each head (`HEADS`), same batch, sequence length and steps; validation sAP, sAP50, sAP75 at Δ = 0 every
-   ``--head-every`` steps, and each run's training step time (s/step: the median over its log rows of the optimizer
-   steps' wall time, validation excluded; the two runs train at the same time in one-thread processes, so they see
-   the same load). Writes ``recipe-head.md``, ``recipe-head.json``, ``recipe-head.png`` (the size and fusion
-   records stay as they are).
+   RVT from scratch on observation targets, as the size probe, at lens ``--head-hfov`` (default 30°), for
+   ``--head-steps`` with each head (`HEADS`), same batch, sequence length and steps; validation sAP, sAP50, sAP75 at
+   Δ = 0 every ``--head-every`` steps, and each run's training step time (s/step: the median over its log rows of
+   the optimizer steps' wall time, validation excluded; the two runs train at the same time in one-thread
+   processes, so they see the same load). Writes ``recipe-head.md``, ``recipe-head.json``, ``recipe-head.png``
+   (the size and fusion records stay as they are).
+
+The probes were recorded when the study scene had a 30° lens (`RECORD_LENS`): a lens's data is seeded by that lens
+alone (`scene_for`), the head probe defaults to 30° and the fusion probe to the 30° RVT_1x it started from, so the
+commands below rerun the record whatever ``scenes/study.yaml`` holds now.
 
 Every run is a `chronofuse.train` run built by `simbench.study.models.train_config` (the study's own recipe), two at
 a time in one-thread processes, resumable (rerunning the command skips finished runs). Writes ``recipe.md``,
@@ -69,20 +73,22 @@ FUSION_CANDIDATES = (("FT-only", "ft-only", "paper", 0.0),
 HEADS = (("default head", (2, 3, 4)), ("stride-4 head", (1, 2, 3)))
 
 
-def study_lens() -> float:
-    """The horizontal field of view (deg) of the study scene (`get_preset("full").scene`)."""
-    base = get_preset("full").scene
-    return float(yaml.safe_load((scenes_dir() / f"{base}.yaml").read_text())["camera"]["hfov_deg"])
+#: the study scene's lens (deg) when the committed probes were recorded (`results/robustness/recipe`): its arm is
+#: named like the study scene (`scene_for`), so it draws the scenes it drew then; the head probe's default lens
+RECORD_LENS = 30.0
 
 
 def scene_for(hfov: float, root: Path) -> str:
-    """The study scene, or a copy of it with another horizontal field of view (deg) written under `root`."""
+    """A copy of the study scene with horizontal field of view `hfov` (deg), written under `root`.
+
+    The copy's ``name`` seeds its scenes (`simbench.assembly`: crc32 of the name), so it is fixed by the lens alone,
+    whatever lens ``scenes/study.yaml`` holds today: the study's own name at `RECORD_LENS`, ``<study>-hfov<lens>``
+    at any other, as when the committed probes were recorded.
+    """
     base = get_preset("full").scene
     src = yaml.safe_load((scenes_dir() / f"{base}.yaml").read_text())
-    if float(src["camera"]["hfov_deg"]) == float(hfov):
-        return base
+    src["name"] = base if float(hfov) == RECORD_LENS else f"{base}-hfov{hfov:g}"
     src["camera"]["hfov_deg"] = float(hfov)
-    src["description"] = f"{src.get('description', base)}; lens {hfov:g} deg"
     path = root / f"{base}-hfov{hfov:g}.yaml"
     root.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump(src, sort_keys=False))
@@ -338,9 +344,9 @@ def plot_head(rec: dict, path: Path) -> None:
 
 def _data(args: argparse.Namespace) -> dict[float, Path]:
     """{lens: 1× set} of the selected probes: the size probe's lenses, the fusion probe's first one, the head
-    probe's study lens (or ``--head-data``)."""
+    probe's ``--head-hfov`` (or ``--head-data``)."""
     if args.only == "head":
-        lens = study_lens()
+        lens = args.head_hfov
         if args.head_data is not None:
             return {lens: args.head_data}
         hfovs = [lens]
@@ -362,10 +368,14 @@ def main() -> int:
     ap.add_argument("--fusion-every", type=int, default=100)
     ap.add_argument("--head-steps", type=int, default=800, help="steps of each head probe run (default 800)")
     ap.add_argument("--head-every", type=int, default=200, help="head probe: validation sAP every N steps")
+    ap.add_argument("--head-hfov", type=float, default=RECORD_LENS,
+                    help=f"head probe: lens (deg) of its 1x set (default {RECORD_LENS:g}, the committed record's)")
     ap.add_argument("--head-data", type=Path, default=None, metavar="DIR",
                     help="head probe: train on this 1x dataset (speed_1x/train, speed_1x/val) instead of generating "
                          "the study's at its lens, e.g. a toy set for a dry run")
-    ap.add_argument("--init", default=str(checkpoints_dir() / "rvt_1x.pt"), help="RVT checkpoint of the fine-tunes")
+    ap.add_argument("--init", default=str(checkpoints_dir() / "rvt_1x-lens30.pt"),
+                    help="RVT checkpoint of the fusion probe's fine-tunes (default: the 30-degree RVT_1x the committed "
+                         "record started from)")
     ap.add_argument("--workers", type=int, default=2, help="generation and training processes")
     ap.add_argument("--only", choices=["size", "fusion", "head"], default=None,
                     help="run and report one probe (default: size and fusion; head runs only when named, and writes "
