@@ -149,7 +149,7 @@ def jobs(args: argparse.Namespace, data: dict[float, Path]) -> list[tuple[str, d
             out.append(("size", dataclasses.asdict(cfg), args.data_root / "runs" / f"rvt-hfov{hfov:g}"))
     if args.only in (None, "fusion"):
         spec = {s.variant: s for s in MODELS if not s.mix}
-        for name, variant, init, warm in FUSION_CANDIDATES:
+        for name, variant, init, warm in fusion_candidates(args):
             preset = get_preset("full", val_sap_every_finetune=args.fusion_every, fusion_init=init,
                                 fusion_warmup_steps=int(round(warm * args.fusion_steps)))
             cfg = train_config(preset, spec[variant], data[args.hfovs[0]], args.fusion_steps, init=args.init)
@@ -158,6 +158,12 @@ def jobs(args: argparse.Namespace, data: dict[float, Path]) -> list[tuple[str, d
     if args.only == "head":
         out += head_jobs(args, data)
     return out
+
+
+def fusion_candidates(args: argparse.Namespace) -> tuple[tuple[str, str, str, float], ...]:
+    """The entries of `FUSION_CANDIDATES` named by ``--fusion-candidates`` (all by default), in that order."""
+    names = args.fusion_candidates
+    return FUSION_CANDIDATES if names is None else tuple(c for c in FUSION_CANDIDATES if c[0] in names)
 
 
 def head_jobs(args: argparse.Namespace, data: dict[float, Path]) -> list[tuple[str, dict, Path]]:
@@ -246,7 +252,7 @@ def _fusion_section(args: argparse.Namespace, runs: list, rec: dict) -> list[str
              f"`{Path(args.init).name}`, sAP at Δ)", "",
              "| candidate | val sAP by step | @no-past by step | best (step) | past − no past, last | run wall s |",
              "|---|---|---|---:|---:|---:|"]
-    for (_, cfg, run), (name, *_rest) in zip(runs, FUSION_CANDIDATES):
+    for (_, cfg, run), (name, *_rest) in zip(runs, fusion_candidates(args)):
         saps, nop = curve(run, "val_sAP"), curve(run, "val_sAP_nopast")
         best = max(saps, key=lambda t: t[1])
         rec["fusion"][name] = {"val_sAP": saps, "val_sAP_nopast": nop, "config": {
@@ -366,6 +372,10 @@ def main() -> int:
     ap.add_argument("--size-every", type=int, default=200)
     ap.add_argument("--fusion-steps", type=int, default=300)
     ap.add_argument("--fusion-every", type=int, default=100)
+    ap.add_argument("--fusion-candidates", nargs="+", default=None, metavar="NAME",
+                    choices=[c[0] for c in FUSION_CANDIDATES],
+                    help="fusion probe: only these candidates (default all: "
+                         + ", ".join(repr(c[0]) for c in FUSION_CANDIDATES) + ")")
     ap.add_argument("--head-steps", type=int, default=800, help="steps of each head probe run (default 800)")
     ap.add_argument("--head-every", type=int, default=200, help="head probe: validation sAP every N steps")
     ap.add_argument("--head-hfov", type=float, default=RECORD_LENS,
