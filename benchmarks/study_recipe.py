@@ -21,9 +21,9 @@ the third per unit of compute:
    processes, so they see the same load). Writes ``recipe-head.md``, ``recipe-head.json``, ``recipe-head.png``
    (the size and fusion records stay as they are).
 
-The probes were recorded when the study scene had a 30° lens (`RECORD_LENS`): a lens's data is seeded by that lens
-alone (`scene_for`), the head probe defaults to 30° and the fusion probe to the 30° RVT_1x it started from, so the
-commands below rerun the record whatever ``scenes/study.yaml`` holds now.
+The committed probe records are of a 30° study scene (`RECORD_LENS`): a lens's data is seeded by that lens alone
+(`scene_for`), the head probe defaults to 30° and the fusion probe to the 30° RVT_1x (`rvt_1x-lens30.pt`), so the
+commands below rerun the records whatever lens ``scenes/study.yaml`` holds.
 
 Every run is a `chronofuse.train` run built by `simbench.study.models.train_config` (the study's own recipe), two at
 a time in one-thread processes, resumable (rerunning the command skips finished runs). Writes ``recipe.md``,

@@ -98,7 +98,7 @@ class StudyPreset:
             curves: a fine-tune's validation sAP stops rising within 100–200 steps (``results/robustness/recipe``),
             the initialisation's validation loss was still falling at 3,000 steps; so most of the budget goes to
             the initialisations: 3,500 + 300, sized for ≤ 2 h of training + evaluation on a 2-core CPU (two
-            one-thread processes at ≈ 1.1 s a step each).
+            one-thread processes at ≈ 0.9–1.1 s a step each).
         lr: peak lr of the from-scratch pretraining; finetune_lr: peak lr of every fine-tune (lower: the weights
             are already trained); fusion_lr_mult: lr multiple of the fusion module's new layers in fine-tunes.
         pct_start: warmup fraction of every run (linear warmup, then linear decay; `chronofuse.train.optim`).
